@@ -1,0 +1,186 @@
+"""Run the planner over the IPC 2020 HTN benchmarks and tabulate coverage, validity and time.
+
+Every problem runs in its own subprocess (a crash or a runaway search cannot take the run down) with a
+time limit for parsing plus search (``--timeout``, default 10 s); every plan found is checked by the
+project's verifier. Results go to ``benchmarks/results/ipc.md`` (and the raw rows to ``ipc.json``).
+
+    python benchmarks/ipc.py [--timeout 10] [--jobs 2] [--domains Childsnack,Transport] [--tracks total-order]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_SET = Path("/work/shared/benchmarks/ipc2020")
+RESULTS = ROOT / "benchmarks" / "results"
+TRACKS = ("total-order", "partial-order")
+
+
+def problems(base: Path, tracks: list[str], domains: list[str]) -> list[tuple[str, str, Path, Path]]:
+    """(track, domain, domain file, problem file) for every problem, in name order."""
+    found = []
+    for track in tracks:
+        for folder in sorted(p for p in (base / track).iterdir() if p.is_dir()):
+            if domains and not any(d.lower() in folder.name.lower() for d in domains):
+                continue
+            for prob in sorted(folder.glob("*.hddl")):
+                if prob.name == "domain.hddl" or prob.stem.endswith("-domain"):
+                    continue
+                own = prob.with_name(prob.stem + "-domain.hddl")
+                dom = own if own.exists() else folder / "domain.hddl"
+                if dom.exists():
+                    found.append((track, folder.name, dom, prob))
+    return found
+
+
+def run_one(domain_file: str, problem_file: str, timeout: float) -> dict:
+    """Parse, plan and verify one problem in this process; the result as a JSON-able row."""
+    sys.path.insert(0, str(ROOT))
+    from services.planner.io.parser import load_domain, load_problem
+    from services.planner.search import plan
+
+    row: dict = {"status": "error", "parse": 0.0, "search": 0.0, "valid": None, "steps": 0}
+    t0 = time.perf_counter()
+    domain = load_domain(domain_file)
+    problem = load_problem(problem_file)
+    row["parse"] = time.perf_counter() - t0
+    result = plan(domain, problem, timeout=max(timeout - row["parse"], 0.01))
+    row["search"] = time.perf_counter() - t0 - row["parse"]
+    row["status"] = result.status.value
+    row["reason"] = result.reason
+    if result.plan is not None:
+        row["steps"] = len(result.plan.steps)
+        try:
+            from services.planner.verify import verify
+        except ImportError:
+            row["valid"] = None
+        else:
+            problems = verify(domain, problem, result.plan)
+            row["valid"] = not problems
+            row["problems"] = [str(p) for p in problems[:3]]
+    return row
+
+
+def run_subprocess(domain_file: Path, problem_file: Path, timeout: float) -> dict:
+    """One problem in a fresh interpreter, killed if it overruns its limit by more than a grace period."""
+    cmd = [sys.executable, __file__, "--one", str(domain_file), str(problem_file), "--timeout", str(timeout)]
+    start = time.perf_counter()
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout + 30, cwd=ROOT)
+    except subprocess.TimeoutExpired:
+        return {"status": "killed", "parse": 0.0, "search": time.perf_counter() - start, "valid": None}
+    lines = [ln for ln in done.stdout.splitlines() if ln.startswith("{")]
+    if done.returncode != 0 or not lines:
+        tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
+        return {"status": "error", "parse": 0.0, "search": 0.0, "valid": None, "reason": tail[:200]}
+    return json.loads(lines[-1])
+
+
+def solved(row: dict, timeout: float) -> bool:
+    return row["status"] == "solved" and row["parse"] + row["search"] <= timeout
+
+
+def table(rows: list[dict], timeout: float) -> str:
+    """Markdown tables, one per track: per domain solved/total, valid, median/max time, parse time."""
+    out = []
+    for track in TRACKS:
+        mine = [r for r in rows if r["track"] == track]
+        if not mine:
+            continue
+        out += [
+            f"### {track}",
+            "",
+            "| domain | solved | valid | median s | max s | median parse s |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
+        for dom in sorted({r["domain"] for r in mine}):
+            out.append(_line(dom, [r for r in mine if r["domain"] == dom], timeout))
+        out.append(_line("**total**", mine, timeout))
+        out.append("")
+    return "\n".join(out)
+
+
+def _line(name: str, rows: list[dict], timeout: float) -> str:
+    ok = [r for r in rows if solved(r, timeout)]
+    valid = sum(1 for r in ok if r.get("valid"))
+    times = [r["parse"] + r["search"] for r in ok]
+    parse = [r["parse"] for r in rows if r["parse"]]
+    med = f"{statistics.median(times):.3f}" if times else "-"
+    top = f"{max(times):.3f}" if times else "-"
+    mparse = f"{statistics.median(parse):.3f}" if parse else "-"
+    return f"| {name} | {len(ok)}/{len(rows)} | {valid} | {med} | {top} | {mparse} |"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--timeout", type=float, default=10.0, help="seconds per problem (parse + search)")
+    ap.add_argument("--jobs", type=int, default=2, help="problems run at once")
+    ap.add_argument("--domains", default="", help="comma-separated domain name filters (substring match)")
+    ap.add_argument("--tracks", default=",".join(TRACKS), help="comma-separated tracks")
+    ap.add_argument("--set", type=Path, default=DEFAULT_SET, help="the ipc2020 benchmark folder")
+    ap.add_argument("--out", type=Path, default=RESULTS / "ipc.md")
+    ap.add_argument("--one", nargs=2, metavar=("DOMAIN", "PROBLEM"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.one:
+        print(json.dumps(run_one(args.one[0], args.one[1], args.timeout)))
+        return 0
+    if not args.set.is_dir():
+        print(f"skipped: the IPC 2020 benchmark set is not at {args.set}")
+        return 0
+    todo = problems(
+        args.set, [t for t in args.tracks.split(",") if t], [d for d in args.domains.split(",") if d]
+    )
+    rows = _run_all(todo, args.timeout, args.jobs)
+    report = _report(rows, args.timeout, args.jobs)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(report)
+    args.out.with_suffix(".json").write_text(json.dumps(rows, indent=1))
+    print(report)
+    return 0
+
+
+def _run_all(todo: list[tuple[str, str, Path, Path]], timeout: float, jobs: int) -> list[dict]:
+    rows: list[dict] = []
+
+    def one(job: tuple[str, str, Path, Path]) -> dict:
+        track, dom, dfile, pfile = job
+        row = run_subprocess(dfile, pfile, timeout)
+        row.update(track=track, domain=dom, problem=pfile.name)
+        rows.append(row)
+        valid = {True: "valid", False: "INVALID", None: ""}[row.get("valid")]
+        total = row["parse"] + row["search"]
+        note = row.get("reason", "") if row["status"] != "solved" else valid
+        print(
+            f"[{len(rows)}/{len(todo)}] {track}/{dom}/{pfile.name}: {row['status']} {total:.2f} s {note}",
+            flush=True,
+        )
+        return row
+
+    with ThreadPoolExecutor(max_workers=max(jobs, 1)) as pool:
+        list(pool.map(one, todo))
+    order = {job[3].name + job[1] + job[0]: i for i, job in enumerate(todo)}
+    return sorted(rows, key=lambda r: order[r["problem"] + r["domain"] + r["track"]])
+
+
+def _report(rows: list[dict], timeout: float, jobs: int) -> str:
+    head = [
+        "# IPC 2020 HTN benchmarks",
+        "",
+        f"Time limit {timeout:g} s per problem (parse + search), {jobs} jobs at once, strategy `first`. "
+        "A problem counts as solved when a plan was found within the limit; `valid` counts the solved "
+        "ones the verifier accepted. Times are parse + search of solved problems.",
+        "",
+    ]
+    return "\n".join(head) + table(rows, timeout) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,111 @@
+"""`sar behave INTENT --state k=v ...`: plan one assistive behaviour and print its action script.
+
+The script is printed in the paper's JSON format; ``--explain`` prints the decomposition tree instead
+(each task, the method chosen and the facts behind it, down to every action), or adds it to the JSON
+with ``--json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from sar.cli import BAD_INPUT, NO_PLAN, OK
+from sar.commands._common import report
+from services.planner.behavior import LEXICON, MODELS, BehaviorError, BehaviorPlanner, NoBehavior, explanation
+from services.planner.errors import HddlError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("behave", help="plan one assistive behaviour for an intent in a state")
+    p.add_argument("intent", help="an intent of the ontology, e.g. instruct, confirm, persist")
+    add_state_arguments(p)
+    p.add_argument("--seed", type=int, default=None, help="draw method choices and wordings from this seed")
+    p.add_argument("--explain", action="store_true", help="show the decomposition that explains each action")
+    p.add_argument("--json", action="store_true", help="with --explain: JSON with the trace, not a tree")
+    p.set_defaults(func=run)
+
+
+def add_state_arguments(p: argparse.ArgumentParser) -> None:
+    """The options every behaviour command shares: the state, the models, the lexicon and the language."""
+    p.add_argument(
+        "--state",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="K=V",
+        help="state descriptors, e.g. level=3 rapport=low 'next-move=small-blue-triangle spin clockwise'",
+    )
+    p.add_argument(
+        "--model", nargs="+", default=None, metavar="FILE", help="HDDL domain files (default: hddl/)"
+    )
+    p.add_argument(
+        "--lexicon", default=None, metavar="FILE", help="phrase lexicon (default: hddl/lexicon.toml)"
+    )
+    p.add_argument("--language", default=None, help="lexicon language for speech (default: the lexicon's)")
+
+
+def parse_state(pairs: list[str]) -> dict[str, object]:
+    """``k=v`` pairs as a state dict; integers become ints, a repeated key a list."""
+    state: dict[str, object] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"state '{pair}' is not of the form key=value")
+        parsed: object = int(value) if value.strip().isdigit() else value.strip()
+        if key in state:
+            old = state[key]
+            state[key] = [*(old if isinstance(old, list) else [old]), parsed]
+        else:
+            state[key] = parsed
+    return state
+
+
+def load_planner(args: argparse.Namespace) -> BehaviorPlanner:
+    models = [Path(m) for m in args.model] if args.model else list(MODELS)
+    return BehaviorPlanner.load(
+        models, Path(args.lexicon) if args.lexicon else LEXICON, language=args.language
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        state = parse_state(args.state)
+        planner = load_planner(args)
+        script = planner.plan(args.intent, state, args.seed)
+    except HddlError as err:
+        report(err.diagnostics)
+        return BAD_INPUT
+    except NoBehavior as err:
+        print(f"error: {err}", file=sys.stderr)
+        return NO_PLAN
+    except (BehaviorError, ValueError, OSError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return BAD_INPUT
+    if args.explain and not args.json:
+        print(f"{script.intent}: {script.description}")
+        print(explanation(script))
+        return OK
+    out = script.paper()
+    if args.explain:
+        out["trace"] = script.trace_builtins()
+    print(format_script(out))
+    return OK
+
+
+def format_script(script: dict) -> str:
+    """The script as JSON with one action (and one trace entry) per line, for people and for `jq` alike."""
+    dump = lambda value: json.dumps(value, ensure_ascii=False)  # noqa: E731
+    lines = ["{"]
+    items = list(script.items())
+    for n, (key, value) in enumerate(items):
+        comma = "," if n < len(items) - 1 else ""
+        if isinstance(value, list) and value:
+            rows = ",\n".join(f"    {dump(v)}" for v in value)
+            lines.append(f"  {dump(key)}: [\n{rows}\n  ]{comma}")
+        else:
+            lines.append(f"  {dump(key)}: {dump(value)}{comma}")
+    lines.append("}")
+    return "\n".join(lines)

@@ -1,0 +1,55 @@
+"""A plan and its decomposition tree: what the planner returns, the IPC writer prints and the verifier checks.
+
+Ids follow the IPC 2020 plan format: primitive actions and compound tasks share one id space; ``root``
+lists the ids of the initial task network's tasks; every compound task names its method and the ids of
+the subtasks that method produced, in the method's subtask order.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+import msgspec
+
+from services.planner.model import Atom
+
+
+class Step(msgspec.Struct, frozen=True):
+    """One primitive action of the plan, in execution order."""
+
+    id: int
+    name: str
+    args: tuple[str, ...] = ()
+
+
+class Decomposition(msgspec.Struct, frozen=True):
+    """How one compound task was refined: the method, its bindings and the facts that satisfied it."""
+
+    id: int
+    task: str
+    args: tuple[str, ...]
+    method: str
+    children: tuple[int, ...] = ()
+    bindings: dict[str, str] = {}
+    facts: tuple[Atom, ...] = ()
+
+
+class Plan(msgspec.Struct, frozen=True):
+    steps: tuple[Step, ...] = ()
+    root: tuple[int, ...] = ()
+    decompositions: tuple[Decomposition, ...] = ()
+
+
+class Status(StrEnum):
+    SOLVED = "solved"
+    NO_PLAN = "no-plan"
+    TIMEOUT = "timeout"
+    BOUND = "bound"  # the search hit a depth or size bound before it could decide
+
+
+class PlanResult(msgspec.Struct, frozen=True):
+    status: Status
+    plan: Plan | None = None
+    reason: str = ""
+    seconds: float = 0.0
+    expansions: int = 0
