@@ -598,4 +598,5 @@ def test_repeated_methods_kept_once() -> None:
     imported = import_legacy(MISTY, GENERAL)
     assert len(imported.domain.methods) == 123
     dropped = [r for r in imported.repairs if r.kind == "duplicate-method" and r.message.endswith("dropped")]
-    assert len(dropped) == 121 - 2 * 0 - len(dropped) + len(dropped) and all("general.hddl" in r.pos.file for r in dropped)
+    general = read_legacy(GENERAL.read_text(), str(GENERAL)).methods
+    assert len(dropped) == len(general) - 2 and all(r.pos.file == str(GENERAL) for r in dropped)

@@ -17,11 +17,16 @@ from services.planner import behavior as B
 from services.planner.io.parser import load_domain, load_problem
 from services.planner.model import And, Atom
 from services.planner.validate import validate
-from shared import ontology as onto
 
 SOCIAL, TANGRAM = (str(p) for p in B.MODELS)
 PROBLEMS = sorted((B.HDDL_DIR / "problems").glob("*.hddl"))
-STANDARD_REQUIREMENTS = {":hierarchy", ":typing", ":method-preconditions", ":negative-preconditions", ":equality"}
+STANDARD_REQUIREMENTS = {
+    ":hierarchy",
+    ":typing",
+    ":method-preconditions",
+    ":negative-preconditions",
+    ":equality",
+}
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +38,9 @@ def bp() -> B.BehaviorPlanner:
 def enumerated(bp) -> tuple[B.Enumerator, list[tuple[str, dict, list]]]:
     """Every state of the census space with its plans (symbolic scripts)."""
     enum = B.Enumerator(bp)
-    rows = [(intent, state, enum.plans(intent, state)) for intent, state in B.state_space(bp, B.load_situations())]
+    rows = [
+        (intent, state, enum.plans(intent, state)) for intent, state in B.state_space(bp, B.load_situations())
+    ]
     return enum, rows
 
 
@@ -48,7 +55,9 @@ def atoms_of(formula) -> list[Atom]:
 # ---- standard HDDL ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("files", [[SOCIAL], [TANGRAM], [SOCIAL, TANGRAM]], ids=["social", "tangram", "composed"])
+@pytest.mark.parametrize(
+    "files", [[SOCIAL], [TANGRAM], [SOCIAL, TANGRAM]], ids=["social", "tangram", "composed"]
+)
 def test_models_validate(files):
     assert validate(load_domain(*files)) == []
 
@@ -132,7 +141,9 @@ def test_primitive_actions_are_ontology_robot_actions(bp):
         spec = o.action_by_name.get(action.name)
         assert spec is not None, f"{action.name} is not a robot action of the ontology"
         assert [p.type for p in action.params] == [p.type for p in spec.params], action.name
-        assert action.precondition == And() or not atoms_of(action.precondition), "actions are robot-independent"
+        assert action.precondition == And() or not atoms_of(action.precondition), (
+            "actions are robot-independent"
+        )
 
 
 def test_types_and_constants_match_the_vocabularies(bp):
@@ -229,7 +240,10 @@ def test_every_intent_has_a_behaviour_at_every_level(bp):
     o = bp.ontology
     values = {n: [v.value for v in o.vocabulary_by_name[o.descriptor_by_name[n].type].values] for n in B.CORE}
     for intent in o.intents:
-        needs = {n: [v.value for v in o.vocabulary_by_name[o.descriptor_by_name[n].type].values] for n in intent.needs}
+        needs = {
+            n: [v.value for v in o.vocabulary_by_name[o.descriptor_by_name[n].type].values]
+            for n in intent.needs
+        }
         for combo in product(*values.values(), *needs.values()):
             state = dict(zip([*values, *needs], combo, strict=True))
             script = bp.plan(intent.name, state)

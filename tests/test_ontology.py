@@ -68,12 +68,33 @@ def test_every_value_descriptor_has_values_with_symbols(o):
 
 
 def test_robot_actions_keep_the_original_vocabulary(o):
-    assert [a.name for a in o.actions] == ["SayText", "PointAt", "LookInDirection", "SetEyes", "TiltHead", "Pause"]
+    assert [a.name for a in o.actions] == [
+        "SayText",
+        "PointAt",
+        "LookInDirection",
+        "SetEyes",
+        "TiltHead",
+        "Pause",
+    ]
     look = o.action_by_name["LookInDirection"]
     assert [p.type for p in look.params] == ["look-direction"]
     wire = {v.value for v in o.symbols("look-direction").values()}
-    assert wire == {"upperLeft", "up", "upperRight", "left", "center", "right", "lowerLeft", "down", "lowerRight"}
-    assert {v.value for v in o.symbols("point-direction").values()} >= wire | {"upwards", "straightOut", "default"}
+    assert wire == {
+        "upperLeft",
+        "up",
+        "upperRight",
+        "left",
+        "center",
+        "right",
+        "lowerLeft",
+        "down",
+        "lowerRight",
+    }
+    assert {v.value for v in o.symbols("point-direction").values()} >= wire | {
+        "upwards",
+        "straightOut",
+        "default",
+    }
     assert [w.type for w in o.action_by_name["Pause"].args] == ["integer"]
 
 
@@ -93,7 +114,9 @@ def test_state_to_facts_with_defaults(o):
 
 def test_next_move_in_every_spelling(o):
     as_text = o.facts({"level": 4, "next-move": "small-blue-triangle spin clockwise"})
-    as_dict = o.facts({"level": 4, "next-move": {"piece": "small-blue-triangle", "move": "spin", "target": "clockwise"}})
+    as_dict = o.facts(
+        {"level": 4, "next-move": {"piece": "small-blue-triangle", "move": "spin", "target": "clockwise"}}
+    )
     assert as_text == as_dict
     assert ("needs-to-be", "small-blue-triangle", "spin", "clockwise") in as_text
     flip = o.facts({"level": 4, "next-move": ["yellow-square flip", "small-pink-triangle find"]})
@@ -128,7 +151,9 @@ def test_every_problem_is_reported_at_once(o):
 
 def test_exports_are_up_to_date(o):
     for name, text in onto.exports(o).items():
-        assert (onto.SCHEMA_DIR / name).read_text() == text, f"run `python -m shared.ontology export` ({name})"
+        assert (onto.SCHEMA_DIR / name).read_text() == text, (
+            f"run `python -m shared.ontology export` ({name})"
+        )
 
 
 def test_state_schema_lists_every_descriptor(o):
@@ -141,7 +166,9 @@ def test_state_schema_lists_every_descriptor(o):
 
 def test_action_script_schema_types_each_argument(o):
     schema = onto.action_script_schema(o)
-    items = {i["properties"]["name"]["const"]: i for i in schema["properties"]["actionList"]["items"]["oneOf"]}
+    items = {
+        i["properties"]["name"]["const"]: i for i in schema["properties"]["actionList"]["items"]["oneOf"]
+    }
     pause = items["Pause"]["properties"]["args"]["prefixItems"]
     assert pause == [{"type": "integer", "minimum": 0, "maximum": 10000}]
     look = items["LookInDirection"]["properties"]["args"]["prefixItems"][0]

@@ -221,7 +221,7 @@ def test_unexpected_end_of_file() -> None:
 
 def test_bad_character() -> None:
     message = _error("(define (domain d) (:predicates (p ?x)) (:action a :effect (p $x)))")
-    assert message.startswith("bad.hddl:1:63: syntax error: unexpected '$'; expected ")
+    assert message.startswith("bad.hddl:1:63: syntax error: unexpected '$x'; expected ")
     assert message.endswith("(:action a :effect (p $x)))\n" + " " * 66 + "^")
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from sar.cli import BAD_INPUT, OK
 from sar.commands._common import load_model, report
@@ -20,7 +21,7 @@ def run(args: argparse.Namespace) -> int:
     domain, problems, found = load_model(args.files)
     if found:
         count = report(found)
-        print(f"{count} error(s) in {len(args.files)} file(s)")
+        print(f"{count} error(s) in {len(args.files)} file(s)", file=sys.stderr)
         return BAD_INPUT
     assert domain is not None
     print(

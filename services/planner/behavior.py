@@ -184,7 +184,11 @@ class Renderer:
                 options = self._speech.get(s.args)
                 if options is None:
                     options = self._speech[s.args] = self.lexicon.wordings(*s.args, self.language)
-                text = options[rng.randrange(len(options))] if rng is not None and len(options) > 1 else options[0]
+                text = (
+                    options[rng.randrange(len(options))]
+                    if rng is not None and len(options) > 1
+                    else options[0]
+                )
                 out.append(ScriptAction("SayText", (text,)))
                 continue
             key = (s.name, s.args)
@@ -288,7 +292,9 @@ class BehaviorPlanner:
         self.language = language
 
     @classmethod
-    def load(cls, paths: Sequence[str | Path] = MODELS, lexicon: str | Path = LEXICON, **kw: Any) -> BehaviorPlanner:
+    def load(
+        cls, paths: Sequence[str | Path] = MODELS, lexicon: str | Path = LEXICON, **kw: Any
+    ) -> BehaviorPlanner:
         return cls(load_domain(*paths), lexicon=load_lexicon(lexicon), **kw)
 
     # -- state --
@@ -303,7 +309,9 @@ class BehaviorPlanner:
         missing = [n for n in self._needs.get(intent, ()) if n not in state] if intent else []
         if missing:
             d = self.ontology.descriptor_by_name
-            raise BadState([f"'{intent}' needs '{n}' ({self.ontology.describe_values(d[n])})" for n in missing])
+            raise BadState(
+                [f"'{intent}' needs '{n}' ({self.ontology.describe_values(d[n])})" for n in missing]
+            )
         atoms = self._atoms
         out = []
         for t in tuples:
@@ -333,7 +341,9 @@ class BehaviorPlanner:
             result = self.planner.solve(facts, tasks, strategy="random", seed=seed)
             rng = random.Random(seed)
         if result.status is not Status.SOLVED or result.plan is None:
-            raise NoBehavior(intent, self.unmet(intent, facts), "" if result.status is Status.NO_PLAN else result.reason)
+            raise NoBehavior(
+                intent, self.unmet(intent, facts), "" if result.status is Status.NO_PLAN else result.reason
+            )
         return self._script(intent, result.plan, rng)
 
     def _script(self, intent: str, plan: Plan, rng: random.Random | None) -> ActionScript:
@@ -375,7 +385,9 @@ class BehaviorPlanner:
         self._diagnose(self.intents.get(intent, intent), (), have, by_task, report, set())
         return report
 
-    def _diagnose(self, task: str, args: tuple[str, ...], have: set, by_task: dict, report: list[str], seen: set) -> None:
+    def _diagnose(
+        self, task: str, args: tuple[str, ...], have: set, by_task: dict, report: list[str], seen: set
+    ) -> None:
         if (task, args) in seen or task in self._actions:
             return
         seen.add((task, args))
@@ -406,8 +418,13 @@ def _missing(pre: Formula, env: dict[str, str], have: set) -> list[str]:
             continue
         want = tuple(env.get(t, t) for t in a.args)
         match = next(
-            (args for p, args in have if p == a.predicate and len(args) == len(want)
-             and all(w.startswith("?") or w == g for w, g in zip(want, args, strict=True))),
+            (
+                args
+                for p, args in have
+                if p == a.predicate
+                and len(args) == len(want)
+                and all(w.startswith("?") or w == g for w, g in zip(want, args, strict=True))
+            ),
             None,
         )
         if match is None:
@@ -435,7 +452,9 @@ def plan_behavior(intent: str, state: Mapping[str, object], seed: int | None = N
 
 # ---- the imported original ------------------------------------------------------------------------
 
-LEGACY_MODEL = Path(__file__).resolve().parents[3] / "shared" / "legacy" / "sarBehaviorGen" / "models" / "misty.hddl"
+LEGACY_MODEL = (
+    Path(__file__).resolve().parents[3] / "shared" / "legacy" / "sarBehaviorGen" / "models" / "misty.hddl"
+)
 
 # Ontology intents and the original's task for each (it had no sub-intents for the others).
 LEGACY_INTENTS = {
@@ -453,7 +472,11 @@ LEGACY_INTENTS = {
 }
 
 # The original's spellings of our task states; the rest are spelled alike.
-LEGACY_TASK_STATES = {"on-track": "no-error", "missing-piece": "missingPiece", "picture-hidden": "not-flipped"}
+LEGACY_TASK_STATES = {
+    "on-track": "no-error",
+    "missing-piece": "missingPiece",
+    "picture-hidden": "not-flipped",
+}
 LEGACY_TARGETS = {"clockwise": "right", "counterclockwise": "left", "nothing": "find"}
 
 
@@ -704,8 +727,12 @@ def _splittable(m: Method) -> bool:
     ground = all(isinstance(a, Atom) and not any(is_var(t) for t in a.args) for a in atoms)
     subs_ground = all(not any(is_var(t) for t in sub.args) for sub in m.network.subtasks)
     constraints = m.network.constraints
-    return not m.params and ground and subs_ground and m.network.linear() is not None and (
-        isinstance(constraints, And) and not constraints.args
+    return (
+        not m.params
+        and ground
+        and subs_ground
+        and m.network.linear() is not None
+        and (isinstance(constraints, And) and not constraints.args)
     )
 
 
@@ -766,7 +793,9 @@ def _rendered(bp: BehaviorPlanner, scripts: Iterable[Symbolic]) -> int:
 
 
 def behaviours(
-    bp: BehaviorPlanner, situations: Sequence[Mapping[str, Any]] | None = None, intents: Sequence[str] | None = None
+    bp: BehaviorPlanner,
+    situations: Sequence[Mapping[str, Any]] | None = None,
+    intents: Sequence[str] | None = None,
 ) -> Iterator[tuple[str, dict[str, Any], Symbolic]]:
     """Each distinct behaviour once, with the first (intent, state) that gives it."""
     situations = load_situations() if situations is None else situations

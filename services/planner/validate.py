@@ -102,9 +102,10 @@ class _Checker:
         self.types = (
             {"object"} | {t.name for t in domain.types} | {p for t in domain.types for p in t.parents}
         )
-        self.predicates = {p.name: len(p.params) for p in domain.predicates}
-        self.tasks = {t.name: len(t.params) for t in domain.tasks}
-        self.actions = {a.name: len(a.params) for a in domain.actions}
+        # With duplicates, the first declaration is the one the others are checked against.
+        self.predicates = _arities(domain.predicates)
+        self.tasks = _arities(domain.tasks)
+        self.actions = _arities(domain.actions)
         self.constants = {c.name for c in domain.constants}
         self.objects = self.constants | ({o.name for o in problem.objects} if problem else set())
 
@@ -273,6 +274,13 @@ class _Checker:
         if p.goal is not None:
             self.check_atoms(formula_atoms(p.goal), set(), ":goal", self.objects)
             self.check_quantified(p.goal, ":goal")
+
+
+def _arities(declarations: Iterable) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for d in declarations:
+        out.setdefault(d.name, len(d.params))
+    return out
 
 
 class _Named:

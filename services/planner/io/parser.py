@@ -496,7 +496,8 @@ def _syntax_error(err: UnexpectedInput, text: str, file: str) -> Diagnostic:
     elif isinstance(err, UnexpectedToken):
         found = "end of file" if err.token.type == "$END" else f"'{err.token}'"
     else:
-        found = f"'{text[err.pos_in_stream]}'"
+        word = re.match(r"[^\s()]+|.", text[err.pos_in_stream :])
+        found = f"'{word.group() if word else text[err.pos_in_stream]}'"
     expected: Iterable[str] = getattr(err, "expected", None) or getattr(err, "allowed", None) or ("$END",)
     wanted = sorted({_readable(t) for t in expected})
     message = f"syntax error: unexpected {found}" + (f"; expected {' or '.join(wanted)}" if wanted else "")
