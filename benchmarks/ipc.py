@@ -63,9 +63,15 @@ def run_one(domain_file: str, problem_file: str, timeout: float) -> dict:
         except ImportError:
             row["valid"] = None
         else:
-            problems = verify(domain, problem, result.plan)
-            row["valid"] = not problems
-            row["problems"] = [str(p) for p in problems[:3]]
+            sys.setrecursionlimit(100_000)  # the verifier recurses over root networks of 1000+ tasks
+            try:
+                problems = verify(domain, problem, result.plan)
+            except Exception as err:  # a verifier bug must not hide the planner's result
+                row["valid"] = None
+                row["problems"] = [f"verifier crashed: {type(err).__name__}: {str(err)[:200]}"]
+            else:
+                row["valid"] = not problems
+                row["problems"] = [str(p) for p in problems[:3]]
     return row
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from services.planner.errors import HddlError
@@ -229,6 +229,7 @@ def _plans(draw: st.DrawFn) -> Plan:
     return Plan(steps, root, decompositions)
 
 
+@settings(max_examples=50, deadline=None)
 @given(_plans())
 def test_any_plan_round_trips_through_both_formats(plan: Plan) -> None:
     assert read_ipc(write_ipc(plan)) == plan

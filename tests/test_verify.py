@@ -293,10 +293,12 @@ def test_method_ordering_violated() -> None:
 
 
 def test_method_precondition_false_for_every_free_value() -> None:
-    problem = edit(" (licensed bob t1)", "", PROBLEM_TEXT)
+    # l1 is "licensed" in the state, but ?d must be a driver.
+    problem = edit(" (licensed bob t1)", " (licensed l1 t1)", PROBLEM_TEXT)
     assert check(VALID, problem) == [
+        # Task 11 is unordered with task 12, so its span starts at the beginning of the plan.
         "p.plan:15:1: task 11 (deliver p1 depot) -> m-deliver: no value of ?d makes the precondition true "
-        "before step 3: (licensed ?d t1)",
+        "anywhere from before step 0 to before step 3: (licensed ?d t1)",
         "p.plan:16:1: task 12 (deliver p2 depot) -> m-deliver: no value of ?d makes the precondition true "
         "before step 0: (licensed ?d t1)",
     ]
@@ -312,6 +314,45 @@ def test_empty_method_precondition_is_checked_between_its_neighbours() -> None:
     assert check(plan) == [
         "p.plan:16:1: task 13 (report depot) -> m-report-quick: precondition is false before step 8: "
         "(reported depot) is false"
+    ]
+
+
+PARTIAL = """
+(define (domain partial)
+  (:requirements :hierarchy :negative-preconditions :method-preconditions)
+  (:predicates (open) (ready))
+  (:task both) (:task a-task) (:task b-task)
+  (:method m-both :parameters () :task (both) :subtasks (and (x (a-task)) (y (b-task))) %s)
+  (:method m-a :parameters () :task (a-task) :precondition %s :ordered-subtasks (do-a))
+  (:method m-b :parameters () :task (b-task) :ordered-subtasks (close))
+  (:action do-a :parameters ())
+  (:action close :parameters () :precondition (open) :effect (not (open))))
+"""
+PARTIAL_PLAN = (
+    "==>\n0 close\n1 do-a\nroot 2\n2 both -> m-both 3 4\n3 a-task -> m-a 1\n4 b-task -> m-b 0\n<==\n"
+)
+
+
+def partial(ordering: str, precondition: str = "(open)") -> list[str]:
+    domain = parse_domain(PARTIAL % (ordering, precondition), "partial.hddl")
+    problem = parse_problem("(define (problem p) (:domain partial) (:htn :subtasks (both)) (:init (open)))")
+    plan, lines = read_ipc_located(PARTIAL_PLAN, "p.plan")
+    return [str(d) for d in verify(domain, problem, plan, lines=lines)]
+
+
+def test_partial_order_precondition_may_hold_before_other_tasks_actions() -> None:
+    # a-task's method needs (open); b-task's close runs first, but nothing orders a-task after it,
+    # so the precondition may be checked at the start of a-task's span, before step 0.
+    assert partial("") == []
+
+
+def test_partial_order_precondition_span_starts_after_the_tasks_predecessors() -> None:
+    assert partial(":ordering (< y x)") == [
+        "p.plan:6:1: task 3 (a-task) -> m-a: precondition is false before step 1: (open) is false"
+    ]
+    assert partial("", "(ready)") == [
+        "p.plan:6:1: task 3 (a-task) -> m-a: precondition is false anywhere from before step 0 to before "
+        "step 1: (ready) is false"
     ]
 
 

@@ -506,6 +506,37 @@ class CodeGen:
         self.define("\n".join(body.lines))
         return name
 
+    def alternatives(
+        self,
+        label: str,
+        sections: Sequence[tuple[str, Sequence[str], Sequence[Param], list[Lit], Sequence[Atom]]],
+    ) -> str:
+        """One generator ``f(args)`` yielding ``(method, bindings)`` for every method in turn: each
+        section is ``(name of the method value, task inputs, params, conjuncts, preferences)``. Each
+        method's join runs inside a one-pass loop, so failing its top-level checks (``continue``)
+        moves on to the next method."""
+        name = self.fresh(f"_alts_{_ident(label)}_")
+        lines = [f"def {name}(a):"]
+        self.ns["ONCE"] = (None,)
+        for ref, inputs, params, lits, soft in sections:
+            body = _Body(lines)
+            body.open_loop("for _ in ONCE:")
+            env: Env = {}
+            types = {p.name: p.type for p in params}
+            self._unify_inputs(body, inputs, env, types)
+            want = [p.name for p in params]
+
+            def emit(b: _Body, e: Env, ref: str = ref, want: list[str] = want) -> None:
+                values = ", ".join(e[v] for v in want) + ("," if len(want) == 1 else "")
+                b.put(f"yield ({ref}, ({values}))")
+
+            self.join(body, lits, env, Match(types, emit, True, want, soft))
+        if len(lines) == 1:
+            lines.append("    return")
+            lines.append("    yield")
+        self.define("\n".join(lines))
+        return name
+
     def _unify_inputs(self, body: _Body, inputs: Sequence[str], env: Env, types: dict[str, str]) -> None:
         if not inputs:
             return
@@ -540,6 +571,19 @@ class CodeGen:
         self.join(body, lits, env, Match(types, apply, snapshot=False))
         if body.loops:
             body.lines.append("    return False")
+        self.define("\n".join(body.lines))
+        return name
+
+    def checker(self, label: str, params: Sequence[Param], lits: list[Lit]) -> str:
+        """A function ``f(values) -> bool``: whether ``lits`` hold with ``params`` bound to ``values``."""
+        name = self.fresh(f"_chk_{_ident(label)}_")
+        body = _Body([f"def {name}(b):"], fail_top="return False")
+        env: Env = {p.name: self.fresh("v") for p in params}
+        if params:
+            body.put("(" + ", ".join(env.values()) + ",) = b")
+        types = {p.name: p.type for p in params}
+        self.join(body, lits, env, Match(types, lambda b, e: b.put("return True"), snapshot=False))
+        body.lines.append("    return False")
         self.define("\n".join(body.lines))
         return name
 

@@ -1,48 +1,30 @@
-"""A domain compiled for search: every action an applier, every method a binding generator and an
-expander that pushes its subtasks, all generated once per (domain, objects).
+"""A domain compiled for search: every action an applier, every task one generator of its methods'
+bindings, every method an expander that pushes its subtasks, all generated once per (domain, objects).
 
-Method preconditions are strengthened with conditions that any successful decomposition must meet
-anyway, so bad bindings die at the method instead of deep below it (this never changes which plans
-exist, only how fast they are found):
-
-- literals over *rigid* predicates (no action changes them) and equalities in the preconditions of the
-  method's primitive subtasks always hold or fail the same way, so they join the method's precondition;
-- in total-order search, the leading primitive subtasks run right after the method is chosen, so their
-  precondition literals join too, as long as no earlier leading subtask can change that literal's
-  predicate in the direction that would make it true.
-
-Variables the (strengthened) precondition leaves unbound are enumerated over their type's objects,
-trying first the values that make the remaining subtasks' positive precondition atoms true now.
+Method preconditions are strengthened with what their subtasks will demand anyway (``hoist.py``), and
+variables they still leave unbound are enumerated over their type's objects, trying first the values
+that make the subtasks' positive demands true now. Neither changes which plans exist.
 """
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 from typing import Any
 
 from services.planner.compile import CodeGen, Lit, conjuncts
 from services.planner.errors import Diagnostic, HddlError
+from services.planner.hoist import Hoister
 from services.planner.model import (
     Action,
-    And,
     AndEffect,
     Atom,
     Domain,
     Effect,
-    Equal,
-    Exists,
-    Forall,
-    ForallEffect,
     Formula,
-    Imply,
     Literal,
     Method,
-    Not,
-    Or,
     Param,
     Subtask,
-    When,
     is_var,
 )
 from services.planner.state import State
@@ -50,6 +32,7 @@ from services.planner.universe import Universe
 
 PRIMITIVE = 0
 COMPOUND = 1
+SEQUENCE = 2  # an agenda item holding a partial-order network whose tasks run one after another
 
 
 class CAction:
@@ -65,9 +48,10 @@ class CAction:
 
 
 class CMethod:
-    """A compiled method: ``match(task_args)`` yields bindings (a tuple per ``params`` order),
-    ``expand(b, rest, uid, ctx)`` pushes the subtasks on a total-order agenda, ``subtasks(b, uid, ctx)``
-    returns them for a partial-order network; ``preds``/``sinks`` are the network's order by index."""
+    """A compiled method (its bindings come from its task's ``alternatives``, a tuple in ``params``
+    order): ``expand(b, rest, uid, ctx)`` pushes the subtasks on a total-order agenda (a partial-order network
+    as one SEQUENCE item), ``subtasks(b, uid, ctx)`` returns them for a partial-order network;
+    ``preds``/``sinks`` are the network's order by subtask index."""
 
     __slots__ = (
         "name",
@@ -75,12 +59,14 @@ class CMethod:
         "index",
         "params",
         "size",
-        "match",
+        "match",  # only while compiling: what the task's alternatives generator is built from
         "expand",
         "subtasks",
         "preds",
         "sinks",
         "complex",
+        "check",
+        "deletes",
     )
 
     def __init__(self, method: Method, index: int) -> None:
@@ -95,16 +81,22 @@ class CMethod:
         self.preds: tuple[frozenset[int], ...] = ()
         self.sinks: tuple[int, ...] = ()
         self.complex = False  # its precondition has parts whose matched facts depend on the state
+        self.check: Any = None  # (partial order) ``check(b)``: do precondition and constraints hold now?
+        # What its primitive subtasks delete for sure: (predicate, argument template) where a template
+        # entry is a binding index, or a constant as a 1-tuple.
+        self.deletes: tuple[tuple[str, tuple[int | tuple[str], ...]], ...] = ()
 
 
 class CTask:
     """A compound task and its methods, in file order."""
 
-    __slots__ = ("name", "methods", "recursive")
+    __slots__ = ("name", "methods", "recursive", "alternatives")
 
     def __init__(self, name: str) -> None:
         self.name = name
         self.methods: list[CMethod] = []
+        # ``alternatives(args)`` yields ``(method, bindings)`` for every method in file order
+        self.alternatives: Any = None
         self.recursive = False  # whether it can occur below itself (only then can it cycle)
 
 
@@ -121,13 +113,15 @@ class Program:
         self.tasks: dict[str, CTask] = {t.name: CTask(t.name) for t in domain.tasks}
         for m in domain.methods:
             self.tasks.setdefault(m.task, CTask(m.task))
-        self.changed = _changed_predicates(domain.actions)
+        self.hoister = Hoister(domain, total_order)
         self._declare_relations()
         for a in self.actions.values():
             a.apply = self.gen.applier(a.action)  # a generated function's name until _bind_all
         for i, m in enumerate(domain.methods):
             self.tasks[m.task].methods.append(self._method(m, i))
         _mark_recursive(self.tasks)
+        for t in self.tasks.values():
+            t.alternatives = self.gen.alternatives(t.name, [m.match for m in t.methods])
         self._bind_all()
 
     # -- building --
@@ -141,10 +135,15 @@ class Program:
         for a in self.actions.values():
             a.apply = ns[a.apply]
         for t in self.tasks.values():
+            t.alternatives = ns[t.alternatives]
             for m in t.methods:
-                m.match = ns[m.match]
+                m.match = None
                 m.subtasks = ns[m.subtasks]
-                m.expand = ns[m.expand] if m.expand is not None else None
+                if m.expand is not None:
+                    m.expand = ns[m.expand]
+                elif self.total_order:
+                    m.expand = _sequence_expander(m)
+                m.check = ns[m.check] if m.check is not None else None
 
     def ref(self, sub: Subtask) -> tuple[int, CAction | CTask]:
         """What a subtask names: an action or a compound task (an unknown name is an error)."""
@@ -164,11 +163,15 @@ class Program:
         if len(m.task_args) != len(_task_params(self.domain, m.task, m.task_args)):
             raise HddlError(Diagnostic(f"method '{m.name}' has the wrong number of task arguments", m.pos))
         order = m.network.linear() if self.total_order else None
-        hard, soft = self._strengthen(m, order)
+        hard, soft = self.hoister.conditions(m)
         lits = conjuncts(m.precondition) + conjuncts(m.network.constraints)
         cm.complex = any(lit.kind == "test" for lit in conjuncts(m.precondition))
-        cm.match = self.gen.matcher(m.name, m.task_args, m.params, _dedupe(lits + hard), soft)
+        ref = self.gen.value(("REF", id(cm)), "M", lambda: cm)
+        cm.match = (ref, m.task_args, m.params, _dedupe(lits + hard), soft)  # compiled per task, below
+        if not self.total_order and lits:
+            cm.check = self.gen.checker(m.name, m.params, lits)
         refs = [self.ref(s) for s in m.network.subtasks]
+        cm.deletes = self._deletes(m)
         cm.subtasks = self._subtasks_fn(m, refs)
         if order is not None:
             cm.expand = self._expand_fn(m, refs, order)
@@ -179,42 +182,19 @@ class Program:
         cm.sinks = tuple(i for i in range(cm.size) if i not in has_succ)
         return cm
 
-    def _strengthen(self, m: Method, order: tuple[Subtask, ...] | None) -> tuple[list[Lit], list[Atom]]:
-        """Conditions implied by the method's primitive subtasks (see the module docstring), and the
-        positive atoms of the rest as preferences."""
-        hard: list[Lit] = []
-        soft: list[Atom] = []
-        leading = order is not None
-        added: set[str] = set()
-        deleted: set[str] = set()
-        fresh = itertools.count()
-        for sub in order if order is not None else m.network.subtasks:
+    def _deletes(self, m: Method) -> tuple[tuple[str, tuple[int | tuple[str], ...]], ...]:
+        slot = {p.name: i for i, p in enumerate(m.params)}
+        out = []
+        for sub in m.network.subtasks:
             action = self.actions.get(sub.name)
             if action is None or len(sub.args) != action.arity:
-                leading = False
                 continue
             mapping = {p.name: t for p, t in zip(action.action.params, sub.args, strict=True)}
-            pre = substitute(action.action.precondition, mapping, fresh)
-            for lit in conjuncts(pre):
-                if self._implied(lit, leading, added, deleted):
-                    hard.append(lit)
-                elif lit.kind == "pos":
-                    soft.append(lit.formula)  # type: ignore[arg-type]
-            eff_add, eff_del = _effect_predicates(action.action.effect)
-            added |= eff_add
-            deleted |= eff_del
-        return hard, soft
-
-    def _implied(self, lit: Lit, leading: bool, added: set[str], deleted: set[str]) -> bool:
-        if lit.kind in ("eq", "neq"):
-            return True
-        if lit.kind not in ("pos", "neg"):
-            return False
-        pred = lit.formula.predicate  # type: ignore[union-attr]
-        if pred not in self.changed:
-            return True
-        # A positive literal true later but false now needs an earlier add; a negative one, a delete.
-        return leading and pred not in (added if lit.kind == "pos" else deleted)
+            for atom in _sure_deletes(action.action.effect):
+                terms = [mapping.get(a, a) for a in atom.args]
+                if all(not is_var(t) or t in slot for t in terms):
+                    out.append((atom.predicate, tuple(slot[t] if is_var(t) else (t,) for t in terms)))
+        return tuple(out)
 
     def _item(self, kind: int, ref: CAction | CTask, sub: Subtask, params: Sequence[str], uid: str) -> str:
         gen = self.gen
@@ -267,6 +247,21 @@ class Program:
         return self.gen.build()[name]
 
 
+def _sequence_expander(cm: CMethod) -> Any:
+    """For sequenced search: push a partial-order method's subtasks as one SEQUENCE item."""
+    subtasks = cm.subtasks
+    preds = cm.preds
+
+    def expand(b: tuple[str, ...], rest: Any, uid: int, ctx: Any) -> Any:
+        subs = subtasks(b, uid, ctx)
+        if not subs:
+            return rest
+        net = tuple((s, frozenset(uid + k for k in preds[n])) for n, s in enumerate(subs))
+        return ((SEQUENCE, net, None, -1, None), rest)
+
+    return expand
+
+
 def _mark_recursive(tasks: dict[str, CTask]) -> None:
     below = {
         t.name: {s.name for m in t.methods for s in m.method.network.subtasks if s.name in tasks}
@@ -302,47 +297,10 @@ def _dedupe(lits: list[Lit]) -> list[Lit]:
     return out
 
 
-def _changed_predicates(actions: Sequence[Action]) -> set[str]:
-    changed: set[str] = set()
-    for a in actions:
-        adds, dels = _effect_predicates(a.effect)
-        changed |= adds | dels
-    return changed
-
-
-def _effect_predicates(eff: Effect) -> tuple[set[str], set[str]]:
-    """The predicates an effect may add and may delete (conditions and quantifiers ignored)."""
-    adds: set[str] = set()
-    dels: set[str] = set()
-    todo = [eff]
-    while todo:
-        e = todo.pop()
-        if isinstance(e, Literal):
-            (adds if e.positive else dels).add(e.atom.predicate)
-        elif isinstance(e, AndEffect):
-            todo.extend(e.args)
-        elif isinstance(e, When | ForallEffect):
-            todo.append(e.body)
-    return adds, dels
-
-
-def substitute(f: Formula, mapping: dict[str, str], fresh: itertools.count) -> Formula:
-    """``f`` with free variables replaced by ``mapping``; quantified variables are renamed apart so a
-    replacement can never be captured."""
-    if isinstance(f, Atom):
-        return Atom(f.predicate, tuple(mapping.get(a, a) for a in f.args), f.pos)
-    if isinstance(f, Equal):
-        return Equal(mapping.get(f.left, f.left), mapping.get(f.right, f.right), f.pos)
-    if isinstance(f, Not):
-        return Not(substitute(f.arg, mapping, fresh), f.pos)
-    if isinstance(f, And | Or):
-        return type(f)(tuple(substitute(a, mapping, fresh) for a in f.args), f.pos)
-    if isinstance(f, Imply):
-        return Imply(
-            substitute(f.condition, mapping, fresh), substitute(f.consequence, mapping, fresh), f.pos
-        )
-    if isinstance(f, Exists | Forall):
-        renamed = {p.name: f"?_q{next(fresh)}" for p in f.params}
-        params = tuple(Param(renamed[p.name], p.type, p.pos) for p in f.params)
-        return type(f)(params, substitute(f.body, {**mapping, **renamed}, fresh), f.pos)
-    raise TypeError(f"not a formula: {f!r}")
+def _sure_deletes(eff: Effect) -> list[Atom]:
+    """The atoms an effect deletes unconditionally."""
+    if isinstance(eff, Literal):
+        return [] if eff.positive else [eff.atom]
+    if isinstance(eff, AndEffect):
+        return [a for e in eff.args for a in _sure_deletes(e)]
+    return []

@@ -25,6 +25,7 @@ from typing import Any
 
 import msgspec
 
+from services.planner.compile import conjuncts
 from services.planner.explain import build_plan, satisfied_facts
 from services.planner.model import (
     And,
@@ -39,7 +40,7 @@ from services.planner.model import (
     is_var,
 )
 from services.planner.plan import Plan, PlanResult, Status
-from services.planner.program import PRIMITIVE, CMethod, CTask, Program
+from services.planner.program import PRIMITIVE, SEQUENCE, CMethod, CTask, Program
 
 STRATEGIES = ("first", "random")
 
@@ -70,10 +71,11 @@ class Planner:
         self._programs: dict[bool, Program] = {}
         self._cache: dict[Any, Any] = {}
         self._epoch = 0
-        self.program(self._all_linear)
+        self.program(True)  # the interleaving program is compiled when a search first needs it
 
     def program(self, total_order: bool) -> Program:
-        """The domain compiled for total-order (hoisting leading actions) or partial-order search."""
+        """The domain compiled for agenda search (total-order methods hoist their leading actions,
+        partial-order ones are sequenced) or for interleaving partial-order search."""
         prog = self._programs.get(total_order)
         if prog is None:
             prog = self._programs[total_order] = Program(self.domain, self.objects, total_order)
@@ -99,8 +101,11 @@ class Planner:
         start = perf_counter()
         run = _Run(timeout, max_depth)
         rng = random.Random(seed) if strategy == "random" else None
-        for plan in self._plans(facts, tasks, run, goal, params, rng):
-            return PlanResult(Status.SOLVED, plan, "", perf_counter() - start, run.expansions)
+        plans = self._plans(facts, tasks, run, goal, params, rng)
+        found = next(plans, None)
+        plans.close()  # settles the search's counters
+        if found is not None:
+            return PlanResult(Status.SOLVED, found, "", perf_counter() - start, run.expansions)
         return _failure(run, timeout, max_depth, perf_counter() - start)
 
     def enumerate(
@@ -120,7 +125,7 @@ class Planner:
             return
         run = _Run(timeout, max_depth)
         seen: set[bytes] = set()
-        for plan in self._plans(facts, tasks, run, goal, params, None):
+        for plan in self._plans(facts, tasks, run, goal, params, None, interleave=True):
             key = msgspec.msgpack.encode(plan)
             if key in seen:
                 continue  # partial order: another interleaving of choices reached the same plan
@@ -138,32 +143,53 @@ class Planner:
         goal: Formula | None,
         params: Sequence[Param],
         rng: random.Random | None,
+        interleave: bool = False,
     ) -> Iterator[Plan]:
+        """Plans in search order. A partial-order problem is first searched *sequenced* (each network's
+        tasks run one after another, whole subtree by whole subtree, in any order its ordering allows:
+        fast, and every plan it finds is valid), then, if that finds nothing, with every interleaving.
+        ``interleave`` skips the sequenced phase (enumeration needs every interleaving anyway)."""
         network = tasks if isinstance(tasks, TaskNetwork) else _sequence(tasks)
         order = network.linear()
-        prog = self.program(self._all_linear and order is not None)
+        initial = [(a.predicate, a.args) for a in facts]
+        if self._all_linear and order is not None:
+            phases = [False]
+        else:
+            phases = [True] if interleave else [False, True]
         self._epoch += 1
         epoch = self._epoch
-        state = prog.state
-        state.reset((a.predicate, a.args) for a in facts)
-        goal_test = self._goal(prog, goal) if goal is not None else None
-        method_alts = _first if rng is None else _shuffled(rng)
-        for roots in self._roots(prog, network, params):
-            state.undo(0)
-            size = len(roots)
-            if prog.total_order:
-                position = {s.id: i for i, s in enumerate(network.subtasks)}
-                agenda = None
-                for sub in reversed(order):  # type: ignore[arg-type]
-                    agenda = (roots[position[sub.id]], agenda)
-                found = _total_order(prog, agenda, size, run, goal_test, method_alts)
-            else:
-                found = _partial_order(prog, _network(network, roots), size, run, goal_test, method_alts, rng)
-            for steps, decs in found:
-                yield build_plan(steps, decs, range(size))
-                if self._epoch != epoch:
-                    raise RuntimeError("another search ran on this Planner while this one was suspended")
-            if run.timed_out:
+        for interleaving in phases:
+            prog = self.program(not interleaving)
+            prog.state.reset(initial)
+            goal_test = self._goal(prog, goal) if goal is not None else None
+            method_alts = _first if rng is None else _shuffled(rng)
+            if goal is not None:
+                method_alts = _protecting(method_alts, prog, goal)
+            found_any = False
+            for roots in self._roots(prog, network, params):
+                prog.state.undo(0)
+                size = len(roots)
+                if interleaving:
+                    found = _partial_order(
+                        prog, _network(network, roots), size, run, goal_test, method_alts, rng
+                    )
+                else:
+                    found = _total_order(
+                        prog, _agenda(network, order, roots), size, run, goal_test, method_alts, rng
+                    )
+                try:
+                    for steps, decs in found:
+                        found_any = True
+                        yield build_plan(steps, decs, range(size))
+                        if self._epoch != epoch:
+                            raise RuntimeError(
+                                "another search ran on this Planner while this one was suspended"
+                            )
+                finally:
+                    found.close()
+                if run.timed_out:
+                    return
+            if found_any:
                 return
 
     def _roots(self, prog: Program, network: TaskNetwork, params: Sequence[Param]) -> Iterator[list[tuple]]:
@@ -205,6 +231,17 @@ def _sequence(tasks: Sequence[Subtask]) -> TaskNetwork:
     return TaskNetwork(subs, chain, ordered=True)
 
 
+def _agenda(network: TaskNetwork, order: tuple[Subtask, ...] | None, roots: list[tuple]) -> Any:
+    """The initial agenda: the tasks in their one order, or the whole network as one SEQUENCE item."""
+    if order is None:
+        return ((SEQUENCE, _network(network, roots), None, -1, None), None)
+    position = {s.id: i for i, s in enumerate(network.subtasks)}
+    agenda = None
+    for sub in reversed(order):
+        agenda = (roots[position[sub.id]], agenda)
+    return agenda
+
+
 def _network(network: TaskNetwork, roots: list[tuple]) -> tuple:
     """The initial partial-order network: (item, uids of unfinished predecessors) per task."""
     uid = {s.id: i for i, s in enumerate(network.subtasks)}
@@ -231,28 +268,59 @@ def _failure(run: _Run, timeout: float | None, max_depth: int | None, seconds: f
 
 def _first(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
     """Methods in file order, each method's bindings in the state's (deterministic) order."""
-    for m in task.methods:
-        for b in m.match(args):
-            yield m, b
+    return task.alternatives(args)
 
 
 def _shuffled(rng: random.Random) -> Alternatives:
     """Every applicable (method, binding) pair of a task, in an order drawn from ``rng``."""
 
     def alternatives(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
-        found = [(m, b) for m in task.methods for b in m.match(args)]
+        found = list(task.alternatives(args))
         rng.shuffle(found)
         return iter(found)
 
     return alternatives
 
 
-def _repeats(
-    ctx: tuple | None, task: CTask, args: tuple[str, ...], h: int, same_since: Callable[[int], bool]
-) -> bool:
-    """Whether ``task(args)`` is already open below itself on this branch in the very same state."""
+def _protecting(alternatives: Alternatives, prog: Program, goal: Formula) -> Alternatives:
+    """Alternatives reordered so that those whose primitive subtasks would delete a goal fact that
+    holds now come last (a stable reorder: nothing is dropped, ties keep their order)."""
+    protect: dict[str, set[tuple[str, ...]]] = {}
+    for lit in conjuncts(goal):
+        if lit.kind == "pos" and not lit.vars:
+            protect.setdefault(lit.formula.predicate, set()).add(lit.formula.args)  # type: ignore[union-attr]
+    guarded = {t for t in prog.tasks.values() if any(p in protect for m in t.methods for p, _ in m.deletes)}
+    if not guarded:
+        return alternatives
+    relations = prog.state.relations
+
+    def undoes(alt: tuple[CMethod, tuple[str, ...]]) -> int:
+        method, b = alt
+        n = 0
+        for pred, template in method.deletes:
+            goals = protect.get(pred)
+            if goals:
+                fact = tuple(b[t] if t.__class__ is int else t[0] for t in template)  # type: ignore[index]
+                if fact in goals and fact in relations[pred].facts:
+                    n += 1
+        return n
+
+    def reordered(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
+        if task not in guarded:
+            return alternatives(task, args)
+        found = list(alternatives(task, args))
+        if len(found) > 1:
+            found.sort(key=undoes)
+        return iter(found)
+
+    return reordered
+
+
+def _repeats(ctx: tuple | None, task: CTask, args: tuple[str, ...], h: int) -> bool:
+    """Whether ``task(args)`` is already open below itself on this branch in the same state (same
+    state hash, see ``state.py``)."""
     while ctx is not None:
-        if ctx[2] == h and ctx[0] is task and ctx[1] == args and same_since(ctx[3]):
+        if ctx[2] == h and ctx[0] is task and ctx[1] == args:
             return True
         ctx = ctx[5]
     return False
@@ -272,11 +340,11 @@ def _total_order(
     run: _Run,
     goal: Callable[[], bool] | None,
     alternatives: Alternatives,
+    rng: random.Random | None,
 ) -> Iterator[tuple[list, list]]:
     state = prog.state
     trail = state.trail
     undo = state.undo
-    same_since = state.same_since
     facts_now = _facts_now(prog)
     steps: list = []
     decs: list = []
@@ -289,11 +357,20 @@ def _total_order(
         while True:
             if agenda is not None:
                 item, rest = agenda
-                if item[0] == PRIMITIVE:
+                kind = item[0]
+                if kind == PRIMITIVE:
                     if item[1].apply(item[2]):
                         steps.append(item)
                         agenda = rest
                         continue
+                elif kind == SEQUENCE:
+                    net = item[1]
+                    ready = [j for j, node in enumerate(net) if not node[1]]
+                    if len(ready) == 1:
+                        agenda = _next_in_sequence(net, ready[0], rest)
+                        continue
+                    choices = _sequence_choices(net, ready, rest, rng)
+                    stack.append((choices, item, rest, None, len(trail), len(steps), len(decs)))
                 else:
                     expansions += 1
                     if deadline is not None and not expansions & 63 and perf_counter() > deadline:
@@ -301,10 +378,10 @@ def _total_order(
                         return
                     task, args, ctx = item[1], item[2], item[4]
                     depth = ctx[4] + 1 if ctx is not None else 1
-                    h = trail[-1][3] if trail else 0
+                    h = trail[-1][2] if trail else 0
                     if max_depth and depth > max_depth:
                         run.bounded += 1
-                    elif task.recursive and _repeats(ctx, task, args, h, same_since):
+                    elif task.recursive and _repeats(ctx, task, args, h):
                         run.cycles += 1
                     else:
                         mark = len(trail)
@@ -326,6 +403,9 @@ def _total_order(
                     stack.pop()
                     continue
                 method, b = alt
+                if method is None:  # a sequence's next task: ``b`` is the agenda it leads to
+                    agenda = b
+                    break
                 decs.append((item, method, b, uid, facts_now(method, b) if method.complex else None))
                 agenda = method.expand(b, rest, uid, here)
                 uid += method.size
@@ -336,9 +416,26 @@ def _total_order(
         run.expansions += expansions
 
 
+def _next_in_sequence(net: tuple, j: int, rest: Any) -> Any:
+    """The agenda with task ``j`` of a sequence first, then what is left of the sequence, then ``rest``."""
+    item = net[j][0]
+    left = _without(net, j, item[3])
+    return (item, ((SEQUENCE, left, None, -1, None), rest) if left else rest)
+
+
+def _sequence_choices(net: tuple, ready: list[int], rest: Any, rng: random.Random | None) -> Iterator[tuple]:
+    """Which ready task of a sequence goes next (network order, or shuffled)."""
+    if rng is not None:
+        ready = list(ready)
+        rng.shuffle(ready)
+    for j in ready:
+        yield None, _next_in_sequence(net, j, rest)
+
+
 # --- partial order ----------------------------------------------------------------------------------
 #
-# A network is a tuple of ``(item, frozenset of uids of unfinished predecessors)``.
+# A network is a tuple of ``(item, frozenset of uids of unfinished predecessors)``. Contexts carry three
+# more fields: ``[index of first step, step]`` (once the decomposition has started), method, bindings.
 
 
 def _partial_order(
@@ -380,16 +477,21 @@ def _partial_order(
                 del steps[n_steps:]
                 del decs[n_decs:]
                 advanced = False
-                for i, method, b, here in choices:
+                for i, method, b, base in choices:
                     item = net0[i][0]
                     if method is None:
-                        if item[1].apply(item[2]):
+                        opened = _opened(item[4], steps)
+                        if opened is not None and item[1].apply(item[2]):
+                            for cell in opened:
+                                cell[0] = len(steps)
+                                cell[1] = item
                             steps.append(item)
                             net = _without(net0, i, item[3])
                             advanced = True
                             break
                         continue
                     decs.append((item, method, b, uid, facts_now(method, b) if method.complex else None))
+                    here = (*base, [_NEVER, None], method, b)
                     net = _replace(net0, i, item[3], method.subtasks(b, uid, here), method, uid)
                     uid += method.size
                     advanced = True
@@ -414,16 +516,37 @@ def _choices(net: tuple, state: Any, run: _Run, alternatives: Alternatives) -> I
             continue
         task, args, ctx = item[1], item[2], item[4]
         depth = ctx[4] + 1 if ctx is not None else 1
-        h = trail[-1][3] if trail else 0
+        h = trail[-1][2] if trail else 0
         if run.max_depth and depth > run.max_depth:
             run.bounded += 1
             continue
-        if task.recursive and _repeats(ctx, task, args, h, state.same_since):
+        if task.recursive and _repeats(ctx, task, args, h):
             run.cycles += 1
             continue
-        here = (task, args, h, len(trail), depth, ctx)
+        base = (task, args, h, len(trail), depth, ctx)
         for m, b in alternatives(task, args):
-            yield i, m, b, here
+            yield i, m, b, base
+
+
+_NEVER = 1 << 62  # the step index of a decomposition that has not started
+
+
+def _opened(ctx: tuple | None, steps: list) -> list[list] | None:
+    """Before a primitive task runs: the decompositions above it that it starts (their first primitive
+    step), or ``None`` if one of their preconditions no longer holds. Other tasks may have run since
+    such a method was chosen, and its precondition must hold right before its first step."""
+    opened = []
+    n = len(steps)
+    while ctx is not None:
+        cell = ctx[6]
+        if cell[0] < n and steps[cell[0]] is cell[1]:
+            break  # started already, and so has everything above it
+        check = ctx[7].check
+        if check is not None and not check(ctx[8]):
+            return None
+        opened.append(cell)
+        ctx = ctx[5]
+    return opened
 
 
 def _shuffle_choices(choices: Iterator[tuple], rng: random.Random) -> Iterator[tuple]:

@@ -4,30 +4,32 @@ The search never copies a state. Every change is recorded on the trail, and back
 a mark. Relations are insertion-ordered dicts used as sets, so iterating them is deterministic (it does
 not depend on string-hash randomisation): the same call gives the same plan in every process.
 
-Every trail entry also carries a running hash of the state (an XOR of the facts toggled since the last
-reset), which lets the search compare a state with an earlier one on its branch in O(1) before it
-checks the trail exactly.
+Every trail entry also carries a running hash of the state: the XOR of a 64-bit hash of every fact
+toggled since the last reset (Zobrist hashing). Two states on one branch are taken to be the same when
+their hashes are; a false match would need a 64-bit collision (odds about 2**-64 per comparison).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 Fact = tuple[str, ...]
+# (undo the change, the fact, the state hash after the change)
+TrailEntry = tuple[Callable[[Fact], None], Fact, int]
 
 
 class Relation:
     """The true facts of one predicate, and an index from (position, value) to facts for the positions
     some precondition looks up."""
 
-    __slots__ = ("name", "facts", "index", "salt", "_state")
+    __slots__ = ("name", "facts", "index", "salt", "trail")
 
-    def __init__(self, name: str, state: State) -> None:
+    def __init__(self, name: str, trail: list[TrailEntry]) -> None:
         self.name = name
         self.facts: dict[Fact, None] = {}
         self.index: tuple[tuple[int, dict[str, dict[Fact, None]]], ...] = ()
         self.salt = hash(name)
-        self._state = state
+        self.trail = trail
 
     def by_position(self, pos: int) -> dict[str, dict[Fact, None]]:
         """The index on ``pos`` (value -> facts), created on first request (at compile time)."""
@@ -42,23 +44,35 @@ class Relation:
 
     def add(self, fact: Fact) -> None:
         """Make ``fact`` true (recorded on the trail); no-op when it already is."""
-        if fact in self.facts:
+        facts = self.facts
+        if fact in facts:
             return
-        self._insert(fact)
-        trail = self._state.trail
-        h = trail[-1][3] if trail else 0
-        trail.append((self, fact, True, h ^ hash(fact) ^ self.salt))
+        facts[fact] = None
+        for pos, ix in self.index:
+            bucket = ix.get(fact[pos])
+            if bucket is None:
+                ix[fact[pos]] = {fact: None}
+            else:
+                bucket[fact] = None
+        trail = self.trail
+        trail.append((self.remove, fact, (trail[-1][2] if trail else 0) ^ hash(fact) ^ self.salt))
 
     def delete(self, fact: Fact) -> None:
         """Make ``fact`` false (recorded on the trail); no-op when it already is."""
-        if fact not in self.facts:
+        facts = self.facts
+        if fact not in facts:
             return
-        self._remove(fact)
-        trail = self._state.trail
-        h = trail[-1][3] if trail else 0
-        trail.append((self, fact, False, h ^ hash(fact) ^ self.salt))
+        del facts[fact]
+        for pos, ix in self.index:
+            bucket = ix[fact[pos]]
+            del bucket[fact]
+            if not bucket:
+                del ix[fact[pos]]
+        trail = self.trail
+        trail.append((self.insert, fact, (trail[-1][2] if trail else 0) ^ hash(fact) ^ self.salt))
 
-    def _insert(self, fact: Fact) -> None:
+    def insert(self, fact: Fact) -> None:
+        """Add without recording (for undo and reset)."""
         self.facts[fact] = None
         for pos, ix in self.index:
             bucket = ix.get(fact[pos])
@@ -67,7 +81,8 @@ class Relation:
             else:
                 bucket[fact] = None
 
-    def _remove(self, fact: Fact) -> None:
+    def remove(self, fact: Fact) -> None:
+        """Delete without recording (for undo)."""
         del self.facts[fact]
         for pos, ix in self.index:
             bucket = ix[fact[pos]]
@@ -86,13 +101,12 @@ class State:
 
     def __init__(self) -> None:
         self.relations: dict[str, Relation] = {}
-        # (relation, fact, added?, state hash after the change)
-        self.trail: list[tuple[Relation, Fact, bool, int]] = []
+        self.trail: list[TrailEntry] = []
 
     def relation(self, name: str) -> Relation:
         rel = self.relations.get(name)
         if rel is None:
-            rel = self.relations[name] = Relation(name, self)
+            rel = self.relations[name] = Relation(name, self.trail)
         return rel
 
     def reset(self, facts: Iterable[tuple[str, Fact]]) -> None:
@@ -105,40 +119,19 @@ class State:
         for name, args in facts:
             rel = relations.get(name)
             if rel is not None and args not in rel.facts:
-                rel._insert(args)
-
-    def mark(self) -> int:
-        return len(self.trail)
+                rel.insert(args)
 
     def hash(self) -> int:
         trail = self.trail
-        return trail[-1][3] if trail else 0
+        return trail[-1][2] if trail else 0
 
     def undo(self, mark: int) -> None:
         """Take back every change made after ``mark``."""
         trail = self.trail
-        while len(trail) > mark:
-            rel, fact, added, _ = trail.pop()
-            if added:
-                rel._remove(fact)
-            else:
-                rel._insert(fact)
-
-    def same_since(self, mark: int) -> bool:
-        """Whether the state equals the one it was at ``mark`` (every fact toggled an even number of times)."""
-        trail = self.trail
-        if len(trail) == mark:
-            return True
-        if trail[-1][3] != (trail[mark - 1][3] if mark else 0):
-            return False
-        odd: set[tuple[str, Fact]] = set()
-        for rel, fact, _, _ in trail[mark:]:
-            key = (rel.name, fact)
-            if key in odd:
-                odd.remove(key)
-            else:
-                odd.add(key)
-        return not odd
+        pop = trail.pop
+        for _ in range(len(trail) - mark):
+            fn, fact, _ = pop()
+            fn(fact)
 
     def facts(self) -> list[tuple[str, Fact]]:
         """Every true fact as ``(predicate, args)``, relation by relation."""

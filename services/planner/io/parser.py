@@ -471,6 +471,7 @@ class _Frontend:
             lexer=HddlLexer,
             transformer=self.build,
             maybe_placeholders=False,
+            cache=True,  # the parse table, keyed by grammar and lark version, kept in the temp folder
         )
 
     def parse(self, text: str, file: str) -> tuple[Domain | Problem, list[Diagnostic]]:

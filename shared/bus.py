@@ -1,0 +1,563 @@
+"""The one bus wrapper over Zenoh: typed publish, subscribe, query and queryable, presence, a router.
+
+Services never touch Zenoh directly; they open a :class:`Bus` and talk in ``shared.messages`` types on
+``shared.keys`` keys::
+
+    config = BusConfig.from_env()
+    with Bus("planner", config) as bus:
+        bus.subscribe(bus.keys.intent(), Intent, on_intent)
+        bus.announce()            # alive/<service>/<instance>: declared once the service serves
+        wait_for_stop()           # until SIGINT / SIGTERM, then a clean close
+
+How it treats Zenoh (see /work/shared/reference/zenoh.md):
+
+- User code never runs on Zenoh's threads. Each subscription, queryable and presence watch has its own
+  worker thread and bounded queue; Zenoh's callback only enqueues, so it never blocks. A full queue drops
+  the newest sample, counts it and the worker logs the count. A slow callback delays only its own
+  subscription.
+- Each message rides with an :class:`~shared.messages.Attachment` (W3C ``traceparent``, message id,
+  ``service/instance``, send time in ns). A message published while a callback handles another continues
+  that message's trace; otherwise it starts a new one.
+- A payload that does not decode goes to the subscription's ``on_error`` (or the log) with its key; the
+  subscription carries on. An exception in a callback is logged, and the subscription carries on.
+- While a callback runs, logs carry the message's ``message_id``, ``intent_id``, ``traceparent`` and ``key``.
+- Queries gather every reply (no consolidation), each decoded, or an :class:`~shared.messages.Error` in its place.
+"""
+
+from __future__ import annotations
+
+import contextvars
+import json
+import os
+import queue
+import re
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass
+from typing import Any, Final, TypeVar
+
+import msgspec
+import zenoh
+
+from shared import logs
+from shared.config import BusConfig, router_config
+from shared.keys import ANY, KeyExprError, Keys
+from shared.messages import (
+    Attachment,
+    Error,
+    Message,
+    MessageError,
+    Origin,
+    decode,
+    encode,
+    intent_id_of,
+)
+
+T = TypeVar("T")
+Q = TypeVar("Q")
+log = logs.get_logger("bus")
+
+QUEUE_SIZE: Final = 1024
+JSON: Final = zenoh.Encoding.APPLICATION_JSON
+_TRACEPARENT = re.compile(r"^00-(?!0{32})([0-9a-f]{32})-(?!0{16})[0-9a-f]{16}-([0-9a-f]{2})$")
+
+
+class BusError(RuntimeError):
+    """The bus could not be opened or used (no router to reach, a closed bus, a bad key)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Received:
+    """How a message arrived: its key and its attachment's data (empty when the sender gave none)."""
+
+    key: str
+    traceparent: str = ""
+    message_id: str = ""
+    source: str = ""
+    sent_ns: int = 0
+    received_ns: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Presence:
+    """A service instance that appeared (``alive``) or disappeared on the bus."""
+
+    service: str
+    instance: str
+    alive: bool
+
+
+_handling: contextvars.ContextVar[Received | None] = contextvars.ContextVar("sar_handling", default=None)
+
+
+def handling() -> Received | None:
+    """The message this thread is handling in a bus callback, if any."""
+    return _handling.get()
+
+
+# ---- trace context ---------------------------------------------------------------------------------
+def new_traceparent() -> str:
+    """A fresh W3C trace context (version 00, sampled)."""
+    return f"00-{os.urandom(16).hex()}-{os.urandom(8).hex()}-01"
+
+
+def next_traceparent() -> str:
+    """The trace context for a message sent now: the handled message's trace continued, else a new one."""
+    current = _handling.get()
+    match = _TRACEPARENT.match(current.traceparent) if current else None
+    if match is None:
+        return new_traceparent()
+    return f"00-{match[1]}-{os.urandom(8).hex()}-{match[2]}"
+
+
+# ---- workers ---------------------------------------------------------------------------------------
+_STOP: Final = object()
+
+
+class _Worker:
+    """A thread that runs ``handle`` on what Zenoh's callbacks ``offer``, in order, off Zenoh's threads."""
+
+    def __init__(self, what: str, handle: Callable[[Any, int], None], size: int) -> None:
+        self.what = what
+        self.drops = 0
+        self._reported = 0
+        self._handle = handle
+        self._queue: queue.Queue[Any] = queue.Queue(maxsize=size)
+        self._lock = threading.Lock()
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, name=f"sar-bus {what}", daemon=True)
+        self._thread.start()
+
+    def offer(self, item: Any) -> None:
+        """Zenoh's callback: enqueue and return at once; a full queue drops ``item``."""
+        try:
+            self._queue.put_nowait((item, time.time_ns()))
+        except queue.Full:
+            with self._lock:
+                self.drops += 1
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stopping = True
+        with suppress(queue.Full):  # when full, the worker sees _stopping after the item it is on
+            self._queue.put_nowait(_STOP)
+        if threading.current_thread() is not self._thread:
+            self._thread.join(timeout)
+
+    def _run(self) -> None:
+        while not self._stopping:
+            try:
+                entry = self._queue.get(timeout=1.0)  # wake now and then to report drops
+            except queue.Empty:
+                self._report_drops()
+                continue
+            if entry is _STOP or self._stopping:
+                return
+            self._report_drops()
+            try:
+                self._handle(*entry)
+            except Exception:
+                log.exception("bus callback failed", subscription=self.what)
+
+    def _report_drops(self) -> None:
+        drops = self.drops
+        if drops != self._reported:
+            log.warning(
+                "bus queue full: samples dropped",
+                subscription=self.what,
+                dropped=drops - self._reported,
+                total=drops,
+            )
+            self._reported = drops
+
+
+class Subscription:
+    """A subscriber, queryable or presence watch, with its worker; ``close()`` undeclares it."""
+
+    def __init__(self, key: str, worker: _Worker) -> None:
+        self.key = key
+        self._worker = worker
+        self._entity: Any = None
+
+    @property
+    def drops(self) -> int:
+        """Samples dropped because this subscription's queue was full."""
+        return self._worker.drops
+
+    def close(self) -> None:
+        if self._entity is not None:
+            self._entity.undeclare()
+            self._entity = None
+        self._worker.stop()
+
+
+# ---- the bus ---------------------------------------------------------------------------------------
+class Bus:
+    """A service's Zenoh session under the namespace of ``config``; close it (or use ``with``)."""
+
+    def __init__(
+        self, service: str, config: BusConfig | None = None, *, queue_size: int = QUEUE_SIZE
+    ) -> None:
+        self.config = config or BusConfig.from_env()
+        self.keys = Keys(self.config.namespace)
+        self.origin = Origin(service=service, instance=self.config.instance)
+        self.queue_size = queue_size
+        self._source = str(self.origin)
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._subscriptions: list[Subscription] = []
+        self._token: zenoh.LivelinessToken | None = None
+        self._lock = threading.Lock()
+        try:
+            self._session = zenoh.open(self.config.to_zenoh())
+        except zenoh.ZError as err:
+            raise BusError(f"cannot open the bus ({_where(self.config)}): {err}") from None
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+    # ---- publish -----------------------------------------------------------------------------------
+    def publish(self, key: str, msg: msgspec.Struct) -> None:
+        """Put ``msg`` on ``key``, with its attachment."""
+        payload = encode(msg)
+        self._publisher(key).put(payload, attachment=self._attachment(msg))
+
+    def _publisher(self, key: str) -> zenoh.Publisher:
+        publisher = self._publishers.get(key)
+        if publisher is None:
+            with self._lock:
+                publisher = self._publishers.get(key)
+                if publisher is None:
+                    # Block rather than drop: scripts, events and cancels must not vanish silently.
+                    # Express skips batching, which would add up to a millisecond to every message.
+                    publisher = self._declare(
+                        key,
+                        lambda: self._session.declare_publisher(
+                            key, encoding=JSON, congestion_control=zenoh.CongestionControl.BLOCK, express=True
+                        ),
+                    )
+                    self._publishers[key] = publisher
+        return publisher
+
+    def _attachment(self, msg: msgspec.Struct | None) -> bytes:
+        msg_id = msg.id if isinstance(msg, Message) else ""
+        return encode(Attachment(next_traceparent(), msg_id, self._source, time.time_ns()))
+
+    # ---- subscribe ---------------------------------------------------------------------------------
+    def subscribe(
+        self,
+        key: str,
+        message_type: type[T],
+        on_message: Callable[[T, Received], object],
+        *,
+        on_error: Callable[[MessageError, Received], object] | None = None,
+    ) -> Subscription:
+        """Call ``on_message(msg, received)`` for each ``message_type`` put on ``key`` (wildcards allowed).
+
+        A payload that is not a valid ``message_type`` goes to ``on_error`` (default: a warning in the log).
+        """
+
+        def deliver(sample: zenoh.Sample, received_ns: int) -> None:
+            if sample.kind != zenoh.SampleKind.PUT:
+                return  # nothing in this layout is deleted; a delete is no message
+            received = _received(str(sample.key_expr), sample.attachment, received_ns)
+            try:
+                msg = decode(sample.payload.to_bytes(), message_type)
+            except MessageError as err:
+                _report(MessageError(err.expected, err.path, err.reason, received.key), received, on_error)
+                return
+            with _context(msg, received):
+                on_message(msg, received)
+
+        sub = self._subscription(key, deliver)
+        sub._entity = self._declare(key, lambda: self._session.declare_subscriber(key, sub._worker.offer))
+        return sub
+
+    # ---- query / queryable -------------------------------------------------------------------------
+    def queryable(
+        self,
+        key: str,
+        request_type: type[Q] | None,
+        handler: Callable[[Q | None, Received], msgspec.Struct | Iterable[msgspec.Struct] | None],
+    ) -> Subscription:
+        """Answer queries on ``key`` (a concrete key) with what ``handler(request, received)`` returns.
+
+        ``request`` is the query's payload as ``request_type`` (None when ``request_type`` is None). The
+        handler returns one message, several, or None (no reply). A request that does not decode, or a
+        handler that raises, is answered with an :class:`Error` reply.
+        """
+        if "*" in key or "$" in key:
+            raise KeyExprError(f"a queryable needs a concrete key to reply on, not {key!r}")
+
+        def answer(query: zenoh.Query, received_ns: int) -> None:
+            with query:  # dropping the query tells the querier this queryable is done
+                received = _received(key, query.attachment, received_ns)
+                try:
+                    request = self._request(query, request_type)
+                except MessageError as err:
+                    self._reply_error(query, received, "malformed", str(err))
+                    return
+                with _context(request, received):
+                    try:
+                        result = handler(request, received)
+                    except Exception as err:
+                        log.exception("queryable handler failed", key=key)
+                        self._reply_error(query, received, "internal", f"{type(err).__name__}: {err}")
+                        return
+                    for msg in _replies(result):
+                        query.reply(key, encode(msg), encoding=JSON, attachment=self._attachment(msg))
+
+        sub = self._subscription(key, answer)
+        sub._entity = self._declare(key, lambda: self._session.declare_queryable(key, sub._worker.offer))
+        return sub
+
+    def query(
+        self, key: str, request: msgspec.Struct | None, reply_type: type[T], *, timeout: float = 2.0
+    ) -> list[T | Error]:
+        """Every reply to a query on ``key`` within ``timeout`` seconds, each decoded as ``reply_type``.
+
+        A replier's error, or a reply that does not decode, comes back as an :class:`Error` in its place.
+        Blocks the calling thread; call it from a bus callback only if that subscription may wait.
+        """
+        payload = encode(request) if request is not None else None
+        try:
+            replies = self._session.get(
+                key,
+                payload=payload,
+                encoding=JSON if payload is not None else None,
+                attachment=self._attachment(request),
+                timeout=timeout,
+                consolidation=zenoh.ConsolidationMode.NONE,  # keep every reply, even several on one key
+            )
+        except zenoh.ZError as err:
+            raise BusError(f"cannot query {key!r}: {err}") from None
+        return [self._reply(reply, reply_type) for reply in replies]
+
+    def _request(self, query: zenoh.Query, request_type: type[Q] | None) -> Q | None:
+        if request_type is None:
+            return None
+        if query.payload is None:
+            raise MessageError(
+                getattr(request_type, "__name__", str(request_type)), "$", "the query has no payload"
+            )
+        return decode(query.payload.to_bytes(), request_type)
+
+    def _reply_error(self, query: zenoh.Query, received: Received, code: str, text: str) -> None:
+        error = Error(
+            origin=self.origin, error=code, message=text, key=received.key, about=received.message_id
+        )
+        query.reply_err(encode(error), encoding=JSON)
+
+    def _reply(self, reply: zenoh.Reply, reply_type: type[T]) -> T | Error:
+        sample = reply.ok
+        if sample is not None:
+            try:
+                return decode(sample.payload.to_bytes(), reply_type)
+            except MessageError as err:
+                key = str(sample.key_expr)
+                return self._error(
+                    "malformed", str(MessageError(err.expected, err.path, err.reason, key)), key
+                )
+        payload = reply.err.payload.to_bytes() if reply.err is not None else b""
+        try:
+            return decode(payload, Error)
+        except MessageError:
+            return self._error("remote", payload.decode("utf-8", "replace"))
+
+    def _error(self, code: str, text: str, key: str = "") -> Error:
+        return Error(origin=self.origin, error=code, message=text, key=key)
+
+    # ---- presence ----------------------------------------------------------------------------------
+    def announce(self) -> None:
+        """Declare this service instance alive (``alive/<service>/<instance>``) until the bus closes."""
+        if self._token is None:
+            key = self.keys.alive(self.origin.service, self.origin.instance)
+            self._token = self._declare(key, lambda: self._session.liveliness().declare_token(key))
+
+    def watch(self, on_change: Callable[[Presence], object], service: str = ANY) -> Subscription:
+        """Call ``on_change`` for each instance of ``service`` (default: all) present now or later, and
+        again when it goes. A killed process goes only after Zenoh's lease (10 s by default)."""
+        key = self.keys.alive(service, ANY)
+        heard: set[str] = set()  # tokens with news since the watch began: newer than the snapshot
+
+        def deliver(item: tuple[str, bool, bool], _: int) -> None:
+            token, alive, from_snapshot = item
+            if from_snapshot and token in heard:
+                return
+            heard.add(token)
+            route = self.keys.parse(token)
+            on_change(Presence(route.service or "", route.instance or "", alive))
+
+        sub = self._subscription(key, deliver)
+        offer = sub._worker.offer
+        # Not Zenoh's `history=True`: with it, liveliness queries on this session (present()) sometimes
+        # miss tokens (zenoh 1.10). A snapshot queried after subscribing gives the same start.
+        sub._entity = self._declare(
+            key,
+            lambda: self._session.liveliness().declare_subscriber(
+                key, lambda s: offer((str(s.key_expr), s.kind == zenoh.SampleKind.PUT, False))
+            ),
+        )
+        for presence_key in self._tokens(key, timeout=1.0):
+            offer((presence_key, True, True))
+        return sub
+
+    def present(self, service: str = ANY, *, timeout: float = 1.0) -> list[Presence]:
+        """The instances of ``service`` (default: all) alive now."""
+        routes = [self.keys.parse(key) for key in self._tokens(self.keys.alive(service, ANY), timeout)]
+        return [Presence(r.service or "", r.instance or "", True) for r in routes]
+
+    def _tokens(self, key: str, timeout: float) -> list[str]:
+        replies = self._session.liveliness().get(key, timeout=timeout)
+        return [str(r.ok.key_expr) for r in replies if r.ok is not None]
+
+    # ---- plumbing ----------------------------------------------------------------------------------
+    def _subscription(self, key: str, handle: Callable[[Any, int], None]) -> Subscription:
+        sub = Subscription(key, _Worker(key, handle, self.queue_size))
+        with self._lock:
+            self._subscriptions.append(sub)
+        return sub
+
+    def _declare(self, key: str, declare: Callable[[], T]) -> T:
+        try:
+            return declare()
+        except zenoh.ZError as err:
+            raise BusError(f"cannot declare on {key!r}: {err}") from None
+
+    def close(self) -> None:
+        """Undeclare everything (presence goes at once) and close the session; safe to call twice."""
+        with self._lock:
+            subscriptions, self._subscriptions = self._subscriptions, []
+            publishers, self._publishers = list(self._publishers.values()), {}
+            token, self._token = self._token, None
+        if token is not None:
+            token.undeclare()
+        for sub in subscriptions:
+            sub.close()
+        for publisher in publishers:
+            publisher.undeclare()
+        if not self._session.is_closed():
+            self._session.close()
+
+
+def _received(key: str, attachment: zenoh.ZBytes | None, received_ns: int) -> Received:
+    if attachment is None:
+        return Received(key, received_ns=received_ns)
+    try:
+        meta = decode(attachment.to_bytes(), Attachment)
+    except MessageError as err:
+        log.warning("unreadable attachment", key=key, problem=str(err))
+        return Received(key, received_ns=received_ns)
+    return Received(key, meta.traceparent, meta.id, meta.source, meta.sent, received_ns)
+
+
+@contextmanager
+def _context(msg: object, received: Received) -> Iterator[None]:
+    """While a callback handles ``msg``: its trace for what it sends, its ids on what it logs."""
+    token = _handling.set(received)
+    try:
+        with logs.bound(
+            message_id=received.message_id or getattr(msg, "id", None),
+            intent_id=intent_id_of(msg),
+            traceparent=received.traceparent,
+            key=received.key,
+        ):
+            yield
+    finally:
+        _handling.reset(token)
+
+
+def _report(
+    err: MessageError, received: Received, on_error: Callable[[MessageError, Received], object] | None
+) -> None:
+    if on_error is None:
+        log.warning(
+            "malformed message", key=received.key, path=err.path, problem=err.reason, source=received.source
+        )
+        return
+    with logs.bound(key=received.key, message_id=received.message_id, traceparent=received.traceparent):
+        on_error(err, received)
+
+
+def _replies(result: msgspec.Struct | Iterable[msgspec.Struct] | None) -> list[msgspec.Struct]:
+    if result is None:
+        return []
+    if isinstance(result, msgspec.Struct):
+        return [result]
+    return list(result)
+
+
+def _where(config: BusConfig) -> str:
+    conf = config.to_zenoh()
+    return (
+        f"mode {json.loads(conf.get_json('mode'))}, connect {json.loads(conf.get_json('connect/endpoints'))}"
+    )
+
+
+# ---- router and process life -----------------------------------------------------------------------
+class Router:
+    """A Zenoh router in this process (``sar up``, tests); ``endpoints`` are where it listens."""
+
+    def __init__(self, listen: Iterable[str] = ("tcp/127.0.0.1:0",)) -> None:
+        listen = tuple(listen)
+        conf = router_config(listen).to_zenoh()
+        # Port 0 lets the system pick a free port; only the admin space can tell which one it was.
+        wildcard_port = any(e.rsplit(":", 1)[-1] == "0" for e in listen)
+        if wildcard_port:
+            conf.insert_json5("adminspace", json.dumps({"enabled": True, "permissions": {"read": True}}))
+        try:
+            self.session = zenoh.open(conf)
+        except zenoh.ZError as err:
+            raise BusError(f"cannot open a router listening on {list(listen)}: {err}") from None
+        self.endpoints = self._locators() if wildcard_port else list(listen)
+
+    def _locators(self) -> list[str]:
+        for reply in self.session.get(f"@/{self.session.zid()}/router", timeout=2.0):
+            if reply.ok is not None:
+                return list(json.loads(reply.ok.payload.to_bytes())["locators"])
+        raise BusError("the router did not report where it listens")
+
+    def client_config(self, namespace: str = "default", instance: str | None = None) -> BusConfig:
+        """The config of a client of this router."""
+        extra = {"instance": instance} if instance else {}
+        return BusConfig(
+            mode="client", connect=tuple(self.endpoints), multicast=False, namespace=namespace, **extra
+        )
+
+    def close(self) -> None:
+        if not self.session.is_closed():
+            self.session.close()
+
+    def __enter__(self) -> Router:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+
+def open_router(listen: Iterable[str] = ("tcp/127.0.0.1:0",)) -> Router:
+    """Open a router in this process listening on ``listen`` (port 0: any free port, see ``endpoints``)."""
+    return Router(listen)
+
+
+def wait_for_stop(signals: Iterable[signal.Signals] = (signal.SIGINT, signal.SIGTERM)) -> signal.Signals:
+    """Block the main thread until one of ``signals`` arrives, and return it (then close the bus)."""
+    stopped = threading.Event()
+    got: list[signal.Signals] = []
+
+    def on_signal(signum: int, _: object) -> None:
+        got.append(signal.Signals(signum))
+        stopped.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in signals}
+    try:
+        while not stopped.wait(0.5):  # a timed wait keeps the main thread responsive to signals
+            pass
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return got[0]

@@ -1,0 +1,92 @@
+"""The one logging setup: structlog JSON lines on stderr, one per event, with the service, its instance and
+the ids of the message being handled.
+
+``configure(service, instance, level)`` once at start-up; then ``get_logger(component)`` anywhere. While
+the bus hands a message to a callback it binds ``message_id``, ``intent_id``, ``traceparent`` and ``key``
+(see :func:`bound`), so every line logged while handling it carries them. Standard-library ``logging``
+records (from libraries) come out as the same JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import IO, Any
+
+import structlog
+import zenoh
+from structlog.typing import EventDict, Processor, WrappedLogger
+
+_zenoh_logs_started = False
+
+
+def configure(service: str, instance: str, level: str = "info", *, stream: IO[str] | None = None) -> None:
+    """Send every log line of this process, as JSON, to ``stream`` (stderr by default)."""
+    out = stream or sys.stderr
+    shared: list[Processor] = [
+        structlog.contextvars.merge_contextvars,
+        _origin(service, instance),
+        structlog.processors.add_log_level,
+        structlog.processors.TimeStamper(fmt="iso", utc=True, key="time"),
+    ]
+    render = structlog.processors.JSONRenderer(serializer=_dumps)
+    structlog.configure(
+        processors=[
+            *shared,
+            structlog.processors.StackInfoRenderer(),
+            structlog.processors.format_exc_info,
+            render,
+        ],
+        wrapper_class=structlog.make_filtering_bound_logger(_level(level)),
+        logger_factory=structlog.WriteLoggerFactory(file=out),
+        cache_logger_on_first_use=False,  # so configure() may be called again (tests, `sar up`)
+    )
+    handler = logging.StreamHandler(out)
+    handler.setFormatter(structlog.stdlib.ProcessorFormatter(processor=render, foreign_pre_chain=shared))
+    root = logging.getLogger()
+    root.handlers = [handler]
+    root.setLevel(_level(level))
+    _start_zenoh_logs()
+
+
+def get_logger(component: str) -> structlog.typing.FilteringBoundLogger:
+    """A logger whose lines name ``component`` (e.g. ``bus``, ``planner.service``)."""
+    return structlog.get_logger(component=component)
+
+
+@contextmanager
+def bound(**ids: str | None) -> Iterator[None]:
+    """Add ``ids`` (those not empty) to every line logged in this thread until the block ends."""
+    with structlog.contextvars.bound_contextvars(**{k: v for k, v in ids.items() if v}):
+        yield
+
+
+def _origin(service: str, instance: str) -> Processor:
+    def add(_: WrappedLogger, __: str, event: EventDict) -> EventDict:
+        event.setdefault("service", service)
+        event.setdefault("instance", instance)
+        return event
+
+    return add
+
+
+def _level(name: str) -> int:
+    level = logging.getLevelName(name.upper())
+    if not isinstance(level, int):
+        raise ValueError(f"unknown log level {name!r} (debug, info, warning, error)")
+    return level
+
+
+def _dumps(obj: Any, **_: Any) -> str:
+    return json.dumps(obj, default=str, ensure_ascii=False)
+
+
+def _start_zenoh_logs() -> None:
+    """Zenoh's own (Rust) logs go to stdout: keep them to errors unless RUST_LOG asks for more."""
+    global _zenoh_logs_started
+    if not _zenoh_logs_started:
+        zenoh.init_log_from_env_or("error")
+        _zenoh_logs_started = True

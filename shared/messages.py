@@ -1,0 +1,343 @@
+"""The messages services exchange over the bus, and the one codec for them (JSON, decoded strictly).
+
+Every message carries an ``id``, its ``origin`` (service and instance) and a ``time`` (UTC), and a ``type``
+tag naming its class, so a recorder can decode anything it sees with ``decode(data, Message)``. An
+intent's ``id`` flows into its script and every event of that script as ``intent_id``, so a trace can be
+followed from state to robot motion. :class:`Attachment` is the correlation data that rides beside each
+message in the Zenoh attachment (see ``shared/bus.py``).
+
+``decode`` rejects unknown fields, wrong types and broken invariants (a failed action without an error,
+say) with a :class:`MessageError` that names the field (``$.actionList[0].args[1]``) and what was wrong.
+"""
+
+from __future__ import annotations
+
+import functools
+import typing
+import uuid
+from datetime import UTC, datetime
+from typing import Annotated, Any, Final, Literal, TypeVar
+
+import msgspec
+
+from shared.keys import NAME_PATTERN
+
+T = TypeVar("T")
+
+# ---- field vocabularies ----------------------------------------------------------------------------
+Name = Annotated[str, msgspec.Meta(pattern=NAME_PATTERN, description="a key chunk: robot, source, service")]
+Id = Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.:\-]{0,127}$")]
+IntentName = Annotated[str, msgspec.Meta(pattern=r"^[a-z][a-z0-9\-]{0,63}$", description="e.g. instruct")]
+ActionName = Annotated[
+    str, msgspec.Meta(pattern=r"^[A-Za-z][A-Za-z0-9_\-]{0,63}$", description="e.g. SayText")
+]
+Descriptor = Annotated[str, msgspec.Meta(pattern=r"^[a-z][a-z0-9\-]{0,63}$", description="e.g. level")]
+Priority = Annotated[int, msgspec.Meta(ge=0, le=100, description="0 (lowest) to 100")]
+Time = Annotated[datetime, msgspec.Meta(tz=True)]
+# A state value as the ontology reads it: a vocabulary value, or one or more relation spellings.
+StateValue = str | int | list[str | dict[str, str]] | dict[str, str]
+Arg = str | int
+
+
+def new_id() -> str:
+    return uuid.uuid4().hex
+
+
+def now() -> datetime:
+    return datetime.now(UTC)
+
+
+class Origin(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Who sent a message: the service and which running copy of it."""
+
+    service: Name
+    instance: Name
+
+    def __str__(self) -> str:
+        return f"{self.service}/{self.instance}"
+
+
+class Message(
+    msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True, tag=True, tag_field="type"
+):
+    """What every message carries; ``id`` and ``time`` default to fresh values when one is built."""
+
+    id: Id = msgspec.field(default_factory=new_id)
+    origin: Origin
+    time: Time = msgspec.field(default_factory=now)
+
+
+def _require(ok: bool, problem: str) -> None:
+    """Raise the ValueError msgspec turns into a ValidationError when a decoded message breaks a rule."""
+    if not ok:
+        raise ValueError(problem)
+
+
+# ---- state and intents -----------------------------------------------------------------------------
+class StateUpdate(Message, kw_only=True):
+    """Facts a source sets (descriptor → value, as in the ontology) and the descriptors it clears."""
+
+    source: Name
+    facts: dict[Descriptor, StateValue] = {}
+    cleared: tuple[Descriptor, ...] = ()
+
+    def __post_init__(self) -> None:
+        both = sorted(set(self.facts) & set(self.cleared))
+        _require(not both, f"`facts` and `cleared` both name {', '.join(both)}")
+
+
+class Intent(Message, kw_only=True):
+    """An assistive intent for some robots; ``conditions`` override the current state for this intent only.
+
+    An empty ``robots`` means every robot the planner knows. A higher ``priority`` preempts a lower one.
+    """
+
+    intent: IntentName
+    robots: tuple[Name, ...] = ()
+    priority: Priority = 0
+    conditions: dict[Descriptor, StateValue] = {}
+
+
+# ---- scripts ---------------------------------------------------------------------------------------
+class Action(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """One robot action in the paper's format; ``args`` are JSON strings or integers."""
+
+    name: ActionName
+    args: tuple[Arg, ...] = ()
+
+
+class TraceTask(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """A compound task of the decomposition: the method chosen and the facts that satisfied it."""
+
+    id: int
+    task: str
+    method: str
+    args: tuple[str, ...] = ()
+    children: tuple[int, ...] = ()
+    bindings: dict[str, str] = {}
+    facts: tuple[str, ...] = ()  # HDDL atoms as text, e.g. "(level l3)"
+
+
+class TraceStep(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """A primitive step of the decomposition and the ``actionList`` index it became (None: no action)."""
+
+    id: int
+    name: str
+    args: tuple[str, ...] = ()
+    action: int | None = None
+
+
+class Trace(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """The decomposition tree that explains a script; ids are shared by ``tasks`` and ``steps``."""
+
+    root: tuple[int, ...] = ()
+    tasks: tuple[TraceTask, ...] = ()
+    steps: tuple[TraceStep, ...] = ()
+
+
+class ActionScript(Message, kw_only=True):
+    """A behaviour for one robot: the paper's ``intent``, ``description`` and ``actionList``, plus ids and trace."""
+
+    intent_id: Id
+    robot: Name
+    priority: Priority = 0
+    intent: IntentName
+    description: str
+    actionList: tuple[Action, ...]  # the paper's field name, kept on the wire
+    trace: Trace = Trace()
+
+
+# ---- execution -------------------------------------------------------------------------------------
+ActionStatus = Literal["started", "completed", "failed", "skipped", "substituted"]
+ScriptStatus = Literal["accepted", "started", "finished", "failed", "cancelled", "preempted"]
+
+
+class ActionEvent(Message, kw_only=True):
+    """What became of one action of a script (``index`` into its ``actionList``).
+
+    ``failed`` carries an ``error``; ``skipped`` a ``reason`` (e.g. unsupported); ``substituted`` the
+    actions done instead, in ``substitute``.
+    """
+
+    intent_id: Id
+    script_id: Id
+    robot: Name
+    index: Annotated[int, msgspec.Meta(ge=0)]
+    action: ActionName
+    status: ActionStatus
+    error: str = ""
+    reason: str = ""
+    substitute: tuple[Action, ...] = ()
+
+    def __post_init__(self) -> None:
+        _require(
+            (self.status == "failed") == bool(self.error), "`error` is given exactly when status is failed"
+        )
+        _require(self.status != "skipped" or bool(self.reason), "a skipped action needs a `reason`")
+        _require(
+            (self.status == "substituted") == bool(self.substitute),
+            "`substitute` is given exactly when status is substituted",
+        )
+
+
+class ScriptEvent(Message, kw_only=True):
+    """What became of a script on a robot; ``failed`` carries an ``error``, ``cancelled`` and ``preempted``
+    name in ``by`` the cancel message or the script that displaced it."""
+
+    intent_id: Id
+    script_id: Id
+    robot: Name
+    status: ScriptStatus
+    error: str = ""
+    by: str = ""
+
+    def __post_init__(self) -> None:
+        _require(
+            (self.status == "failed") == bool(self.error), "`error` is given exactly when status is failed"
+        )
+
+
+class Cancel(Message, kw_only=True):
+    """Stop a robot's script (``script_id``), or, without one, whatever it runs and has queued."""
+
+    robot: Name
+    script_id: Id | None = None
+    reason: str = ""
+
+
+class Capabilities(Message, kw_only=True):
+    """What a robot's bridge can do: the actions it performs, and what it does instead of others."""
+
+    robot: Name
+    actions: tuple[ActionName, ...]
+    substitutes: dict[ActionName, str] = {}
+
+
+# ---- outcomes and errors ---------------------------------------------------------------------------
+OutcomeStatus = Literal["planned", "no-behaviour", "rejected"]
+
+
+class Outcome(Message, kw_only=True):
+    """What became of an intent: ``planned`` (the script id per robot), ``no-behaviour`` (the ``unmet``
+    conditions that left no applicable method) or ``rejected`` (the ``reason``)."""
+
+    intent_id: Id
+    intent: IntentName
+    status: OutcomeStatus
+    scripts: dict[Name, Id] = {}
+    unmet: tuple[str, ...] = ()
+    reason: str = ""
+
+    def __post_init__(self) -> None:
+        _require((self.status == "planned") == bool(self.scripts), "`scripts` are given exactly when planned")
+        _require(
+            self.status != "no-behaviour" or bool(self.unmet), "no-behaviour needs the `unmet` conditions"
+        )
+        _require(self.status != "rejected" or bool(self.reason), "a rejected intent needs a `reason`")
+
+
+class Error(Message, kw_only=True):
+    """Something went wrong: ``error`` is a short code (``malformed``, ``internal``, ...), ``about`` the id
+    of the message at fault when known, ``key`` the key it came on."""
+
+    error: Annotated[str, msgspec.Meta(pattern=r"^[a-z][a-z0-9\-]{0,63}$")]
+    message: str
+    key: str = ""
+    about: str = ""
+
+
+Event = ActionEvent | ScriptEvent
+AnyMessage = (
+    StateUpdate | Intent | ActionScript | ActionEvent | ScriptEvent | Cancel | Capabilities | Outcome | Error
+)
+MESSAGE_TYPES: Final = typing.get_args(AnyMessage)
+
+
+def intent_id_of(msg: object) -> str | None:
+    """The id of the intent a message belongs to: an intent's own id, else its ``intent_id``, if any."""
+    if isinstance(msg, Intent):
+        return msg.id
+    return getattr(msg, "intent_id", None)
+
+
+# ---- attachment ------------------------------------------------------------------------------------
+class Attachment(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Correlation data in the Zenoh attachment, readable without decoding the body.
+
+    ``traceparent`` is a W3C trace context, ``id`` the message id, ``source`` ``service/instance`` and
+    ``sent`` the send time in nanoseconds since the epoch.
+    """
+
+    traceparent: str
+    id: str
+    source: str
+    sent: int
+
+
+# ---- codec -----------------------------------------------------------------------------------------
+class MessageError(ValueError):
+    """Bytes that are not a valid message of the expected type: ``path`` is the field, ``reason`` why."""
+
+    def __init__(self, expected: str, path: str, reason: str, key: str = "") -> None:
+        self.expected, self.path, self.reason, self.key = expected, path, reason, key
+        where = f" on {key}" if key else ""
+        super().__init__(f"bad {expected}{where} at {path}: {reason}")
+
+
+class _Envelope(msgspec.Struct):
+    """The fields every message must carry on the wire, though they have defaults in Python."""
+
+    id: str
+    origin: Any
+    time: Any
+
+
+_ENCODER: Final = msgspec.json.Encoder()
+_ENVELOPE: Final = msgspec.json.Decoder(_Envelope)
+
+
+def encode(msg: msgspec.Struct) -> bytes:
+    """The JSON bytes of a message (or of an :class:`Attachment`)."""
+    return _ENCODER.encode(msg)
+
+
+def decode(data: bytes | bytearray | memoryview | str, type: type[T]) -> T:
+    """The message of ``type`` (a class or a union such as :data:`AnyMessage`) in ``data``, strictly.
+
+    Raises :class:`MessageError` naming the field that is missing, unknown or wrong.
+    """
+    decoder, enveloped = _decoder(type)
+    try:
+        if enveloped:
+            _ENVELOPE.decode(data)
+        return decoder.decode(data)
+    except msgspec.ValidationError as err:
+        path, reason = _where(str(err))
+        raise MessageError(_name(type), path, reason) from None
+    except msgspec.DecodeError as err:
+        raise MessageError(_name(type), "$", f"not JSON: {err}") from None
+
+
+@functools.cache
+def _decoder(kind: Any) -> tuple[msgspec.json.Decoder, bool]:
+    """The decoder of ``kind`` and whether it must check the envelope (every member is a Message)."""
+    members = typing.get_args(kind) or (kind,)
+    enveloped = all(isinstance(m, type) and issubclass(m, Message) for m in members)
+    return msgspec.json.Decoder(kind), enveloped
+
+
+def _name(kind: Any) -> str:
+    members = typing.get_args(kind) or (kind,)
+    return " | ".join(getattr(m, "__name__", str(m)) for m in members)
+
+
+def _where(text: str) -> tuple[str, str]:
+    """Split msgspec's "reason - at `$.path`" and name the field in "missing/unknown field `x`" reasons."""
+    reason, sep, path = text.partition(" - at `")
+    path = path.rstrip("`") if sep else "$"
+    if path.startswith("key` in `"):  # a dict key, e.g. a descriptor name in `facts`
+        path = f"{path[len('key` in `') :]} (a key)"
+    for prefix in ("Object missing required field `", "Object contains unknown field `"):
+        if reason.startswith(prefix):
+            path = f"{path}.{reason[len(prefix) :].rstrip('`')}"
+    return path, reason
