@@ -6,8 +6,7 @@ Services never touch Zenoh directly; they open a :class:`Bus` and talk in ``shar
     config = BusConfig.from_env()
     with Bus("planner", config) as bus:
         bus.subscribe(bus.keys.intent(), Intent, on_intent)
-        bus.announce()            # alive/<service>/<instance>: declared once the service serves
-        wait_for_stop()           # until SIGINT / SIGTERM, then a clean close
+        bus.serve()               # announce alive/<service>/<instance>, wait for SIGINT / SIGTERM
 
 How it treats Zenoh (see /work/shared/reference/zenoh.md):
 
@@ -372,6 +371,15 @@ class Bus:
         return Error(origin=self.origin, error=code, message=text, key=key)
 
     # ---- presence ----------------------------------------------------------------------------------
+    def serve(self) -> signal.Signals:
+        """Announce this service and block the main thread until SIGINT or SIGTERM; return the signal.
+
+        The signals are caught before the announcement, so whoever saw it may stop the service at once.
+        """
+        with catch_stop() as stop:
+            self.announce()
+            return stop.wait()
+
     def announce(self) -> None:
         """Declare this service instance alive (``alive/<service>/<instance>``) until the bus closes."""
         if self._token is None:
@@ -380,40 +388,24 @@ class Bus:
 
     def watch(self, on_change: Callable[[Presence], object], service: str = ANY) -> Subscription:
         """Call ``on_change`` for each instance of ``service`` (default: all) present now or later, and
-        again when it goes. A killed process goes only after Zenoh's lease (10 s by default)."""
-        key = self.keys.alive(service, ANY)
-        heard: set[str] = set()  # tokens with news since the watch began: newer than the snapshot
+        again when it goes. An arrival may be reported twice. A killed process goes only after Zenoh's
+        lease (10 s by default); a closed bus goes at once.
 
-        def deliver(item: tuple[str, bool, bool], _: int) -> None:
-            token, alive, from_snapshot = item
-            if from_snapshot and token in heard:
-                return
-            heard.add(token)
-            route = self.keys.parse(token)
+        This is the one way to learn who is present: Zenoh 1.10's liveliness queries miss tokens at
+        times on a session that also watches them, so the bus offers none.
+        """
+        key = self.keys.alive(service, ANY)
+
+        def deliver(sample: zenoh.Sample, _: int) -> None:
+            route = self.keys.parse(str(sample.key_expr))
+            alive = sample.kind == zenoh.SampleKind.PUT
             on_change(Presence(route.service or "", route.instance or "", alive))
 
         sub = self._subscription(key, deliver)
-        offer = sub._worker.offer
-        # Not Zenoh's `history=True`: with it, liveliness queries on this session (present()) sometimes
-        # miss tokens (zenoh 1.10). A snapshot queried after subscribing gives the same start.
         sub._entity = self._declare(
-            key,
-            lambda: self._session.liveliness().declare_subscriber(
-                key, lambda s: offer((str(s.key_expr), s.kind == zenoh.SampleKind.PUT, False))
-            ),
+            key, lambda: self._session.liveliness().declare_subscriber(key, sub._worker.offer, history=True)
         )
-        for presence_key in self._tokens(key, timeout=1.0):
-            offer((presence_key, True, True))
         return sub
-
-    def present(self, service: str = ANY, *, timeout: float = 1.0) -> list[Presence]:
-        """The instances of ``service`` (default: all) alive now."""
-        routes = [self.keys.parse(key) for key in self._tokens(self.keys.alive(service, ANY), timeout)]
-        return [Presence(r.service or "", r.instance or "", True) for r in routes]
-
-    def _tokens(self, key: str, timeout: float) -> list[str]:
-        replies = self._session.liveliness().get(key, timeout=timeout)
-        return [str(r.ok.key_expr) for r in replies if r.ok is not None]
 
     # ---- plumbing ----------------------------------------------------------------------------------
     def _subscription(self, key: str, handle: Callable[[Any, int], None]) -> Subscription:
@@ -544,20 +536,35 @@ def open_router(listen: Iterable[str] = ("tcp/127.0.0.1:0",)) -> Router:
     return Router(listen)
 
 
-def wait_for_stop(signals: Iterable[signal.Signals] = (signal.SIGINT, signal.SIGTERM)) -> signal.Signals:
-    """Block the main thread until one of ``signals`` arrives, and return it (then close the bus)."""
-    stopped = threading.Event()
-    got: list[signal.Signals] = []
+STOP_SIGNALS: Final = (signal.SIGINT, signal.SIGTERM)
 
-    def on_signal(signum: int, _: object) -> None:
-        got.append(signal.Signals(signum))
-        stopped.set()
 
-    previous = {s: signal.signal(s, on_signal) for s in signals}
-    try:
-        while not stopped.wait(0.5):  # a timed wait keeps the main thread responsive to signals
+class Stop:
+    """Set when one of the signals it catches arrives (see :func:`catch_stop`)."""
+
+    def __init__(self) -> None:
+        self.signal: signal.Signals | None = None
+        self._event = threading.Event()
+
+    def wait(self) -> signal.Signals:
+        """Block until a caught signal arrives; return it."""
+        while not self._event.wait(0.5):  # a timed wait keeps the main thread responsive to signals
             pass
+        assert self.signal is not None
+        return self.signal
+
+    def _set(self, signum: int, _: object) -> None:
+        self.signal = signal.Signals(signum)
+        self._event.set()
+
+
+@contextmanager
+def catch_stop(signals: Iterable[signal.Signals] = STOP_SIGNALS) -> Iterator[Stop]:
+    """Catch ``signals`` (main thread only) for the block, so a stop that comes early still ends cleanly."""
+    stop = Stop()
+    previous = {s: signal.signal(s, stop._set) for s in signals}
+    try:
+        yield stop
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
-    return got[0]

@@ -18,6 +18,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -25,7 +26,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from shared import logs
-from shared.bus import Bus, BusError, Received, Router, open_router, wait_for_stop
+from shared.bus import Bus, BusError, Presence, Received, Router, catch_stop, open_router
 from shared.config import BusConfig
 from shared.messages import Action, ActionScript, Intent, Outcome
 
@@ -102,18 +103,21 @@ class ServiceProcess:
 
     def _wait_ready(self, config: BusConfig, service: str, timeout: float) -> None:
         """Wait until the service's liveliness token is on the bus: it announces once it serves."""
+        up = threading.Event()
+
+        def on_change(presence: Presence) -> None:
+            if presence.alive and presence.instance == self.instance:
+                up.set()
+
         deadline = time.monotonic() + timeout
         with Bus("testing", replace(config, instance=f"probe-{os.getpid()}")) as probe:
-            while time.monotonic() < deadline:
-                if any(p.instance == self.instance for p in probe.present(service, timeout=0.5)):
-                    return
-                if self.process.poll() is not None:
-                    break
-                time.sleep(0.02)
-        self.stop()
-        raise BusError(
-            f"{self.module} did not announce {service}/{self.instance} in {timeout} s:\n{self.output()}"
-        )
+            probe.watch(on_change, service)
+            while not up.wait(0.05):
+                if self.process.poll() is not None or time.monotonic() > deadline:
+                    self.stop()
+                    raise BusError(
+                        f"{self.module} did not announce {service}/{self.instance}:\n{self.output()}"
+                    )
 
     def output(self) -> str:
         """What the process wrote to stdout and stderr so far."""
@@ -173,11 +177,11 @@ def _stop(process: subprocess.Popen[bytes], timeout: float) -> int:
 
 # ---- the processes this module runs ----------------------------------------------------------------
 def _router_main(ready_file: Path) -> int:
-    with open_router() as router:
+    with catch_stop() as stop, open_router() as router:
         tmp = ready_file.with_suffix(".tmp")
         tmp.write_text(" ".join(router.endpoints) + "\n")
         tmp.replace(ready_file)  # the parent never reads half a file
-        wait_for_stop()
+        stop.wait()
     return 0
 
 
@@ -214,8 +218,7 @@ def _echo_main() -> int:
 
         bus.subscribe(bus.keys.intent(), Intent, on_intent)
         bus.queryable(bus.keys.plan(), Intent, on_plan)
-        bus.announce()
-        wait_for_stop()
+        bus.serve()
     return 0
 
 

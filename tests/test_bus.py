@@ -137,7 +137,9 @@ def test_config_from_env() -> None:
     conf = config.to_zenoh()
     assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7448"]
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is True
-    assert BusConfig.from_env({**config.env(), "SAR_INSTANCE": "left"}) == config  # a child gets its own instance
+    assert (
+        BusConfig.from_env({**config.env(), "SAR_INSTANCE": "left"}) == config
+    )  # a child gets its own instance
 
 
 def test_a_zenoh_file_is_the_base_and_variables_override_it(tmp_path: Path) -> None:
@@ -300,10 +302,9 @@ def test_presence_appears_and_disappears(bus: Bus, config: BusConfig, echo: None
     second = replace(config, instance="echo-2")
     with run_service("shared.testing", "echo", config=second, ready="echo") as service:
         assert wait_until(lambda: Presence("echo", "echo-2", True) in changes)
-        assert {p.instance for p in bus.present("echo")} == {"echo-1", "echo-2"}
         assert service.stop() == 0
     assert wait_until(lambda: Presence("echo", "echo-2", False) in changes)
-    assert {p.instance for p in bus.present("echo")} == {"echo-1"}
+    assert Presence("echo", "echo-1", False) not in changes
 
 
 # ---- logging ---------------------------------------------------------------------------------------

@@ -99,7 +99,8 @@ def test_no_name_is_used_for_two_kinds_of_thing():
 
 
 def test_a_standard_parser_reads_each_file():
-    up = pytest.importorskip("unified_planning.io")
+    import unified_planning.io as up
+
     for domain, problem in (
         (SOCIAL, B.HDDL_DIR / "problems" / "persist-social-only.hddl"),
         (TANGRAM, B.HDDL_DIR / "problems" / "instruct-spin.hddl"),

@@ -28,9 +28,10 @@ from services.planner.io.plan_format import (
 )
 from services.planner.plan import Decomposition, Plan, Step
 from services.planner.verify import verify
+from tests.conftest import IPC2020
 
 DATA = Path(__file__).parent / "data" / "verify"
-IPC = Path("/work/shared/benchmarks/ipc2020")
+IPC = IPC2020
 FEATURES = IPC / "tests" / "ipc2020-feature-tests"
 
 DOMAIN = load_domain(DATA / "courier-domain.hddl")

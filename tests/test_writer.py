@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from services.planner.errors import HddlError
+from services.planner.io import parser
 from services.planner.io.writer import write_domain, write_problem
 from services.planner.model import (
     Action,
@@ -38,22 +38,22 @@ from services.planner.model import (
     TypeDecl,
     When,
 )
+from tests.conftest import IPC2020
+from tests.test_ipc_models import model_files
 
-parser = pytest.importorskip("services.planner.io.parser")
-
-IPC = Path("/work/shared/benchmarks/ipc2020")
+IPC = IPC2020
 
 
 def _small_problems() -> list[Path]:
     """One small problem per benchmark folder (some problems are megabytes)."""
     by_folder: dict[Path, Path] = {}
-    for path in sorted(IPC.glob("**/*.hddl")):
+    for path in model_files():
         if "domain" not in path.name and path.stat().st_size < 60_000:
             by_folder.setdefault(path.parent, path)
     return list(by_folder.values())
 
 
-DOMAINS = sorted(IPC.glob("**/*domain*.hddl")) if IPC.is_dir() else []
+DOMAINS = [p for p in model_files() if "domain" in p.name] if IPC.is_dir() else []
 PROBLEMS = _small_problems() if IPC.is_dir() else []
 
 
@@ -89,11 +89,7 @@ def _plain(value: Any) -> Any:
 
 
 def _source(path: Path) -> Domain | Problem:
-    """The parsed benchmark file; one the parser rejects is the parser's business, not the writer's."""
-    try:
-        return parser.parse(path.read_text(), str(path))
-    except HddlError as err:
-        pytest.skip(f"the parser rejects the source: {err.diagnostics[0].message}")
+    return parser.parse(path.read_text(), str(path))
 
 
 def _reparsed(model: Domain | Problem) -> Domain | Problem:

@@ -76,6 +76,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _write_domain(imported: Imported, out: Path, sources: list[str]) -> Domain:
     """Write the domain and its lexicon; the domain as the project's parser reads it back."""
+    # Checked first as imported, so that a problem is named at its place in the files read; then as
+    # written and read back, which is what `sar plan` will see.
+    _check(validate(imported.domain), "domain")
     text = write_domain(imported.domain)
     domain = parse_domain(text, str(out))
     _check(validate(domain), "domain")
@@ -99,6 +102,7 @@ def _check(problems: list[Diagnostic], what: str) -> None:
 
 def _write_problem(imported: Imported, domain: Domain, args: argparse.Namespace, path: Path) -> None:
     scenario = legacy_problem(imported, args.facts, args.task, name=path.stem.replace(".", "-"))
+    _check(validate(imported.domain, scenario.problem), "problem")
     text = write_problem(scenario.problem)
     _check(validate(domain, parse_problem(text, str(path))), "problem")
     path.write_text(text, encoding="utf-8")

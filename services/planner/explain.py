@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from services.planner.compile import conjuncts
 from services.planner.model import (
     Atom,
     Equal,
@@ -33,51 +32,52 @@ DecRecord = tuple[Any, Any, tuple[str, ...], int, tuple[Atom, ...] | None]
 
 def build_plan(steps: Sequence[Any], decs: Sequence[DecRecord], root: Sequence[int]) -> Plan:
     """The plan of a search branch: ``steps`` are applied action items, ``decs`` decomposition records."""
-    ids: dict[int, int] = {}
-    out_steps = []
-    for i, item in enumerate(steps):
-        ids[item[3]] = i
-        out_steps.append(Step(i, item[1].name, item[2]))
+    ids = {item[3]: i for i, item in enumerate(steps)}
+    out_steps = tuple([Step(i, item[1].name, item[2]) for i, item in enumerate(steps)])
     by_uid = {d[0][3]: d for d in decs}
     order: list[DecRecord] = []
+    next_id = len(out_steps)
     todo = list(reversed(root))
     while todo:
         uid = todo.pop()
         record = by_uid.get(uid)
         if record is None:
             continue  # a primitive step (already numbered)
-        ids[uid] = len(out_steps) + len(order)
+        ids[uid] = next_id
+        next_id += 1
         order.append(record)
-        first, size = record[3], record[1].size
-        todo.extend(reversed(range(first, first + size)))
+        first = record[3]
+        todo.extend(range(first + record[1].size - 1, first - 1, -1))
     return Plan(
-        steps=tuple(out_steps),
-        root=tuple(ids[u] for u in root),
-        decompositions=tuple(_decomposition(d, ids) for d in order),
+        tuple(out_steps), tuple([ids[u] for u in root]), tuple([_decomposition(d, ids) for d in order])
     )
 
 
 def _decomposition(record: DecRecord, ids: dict[int, int]) -> Decomposition:
     item, method, bindings, first, facts = record
+    if facts is None:
+        facts = _facts(method.facts, bindings)
+    children = tuple([ids[u] for u in range(first, first + method.size)])
     return Decomposition(
-        id=ids[item[3]],
-        task=item[1].name,
-        args=item[2],
-        method=method.name,
-        children=tuple(ids[u] for u in range(first, first + method.size)),
-        bindings=dict(zip(method.params, bindings, strict=True)),
-        facts=facts
-        if facts is not None
-        else conjunctive_facts(method.method.precondition, method.params, bindings),
+        ids[item[3]],
+        item[1].name,
+        item[2],
+        method.name,
+        children,
+        dict(zip(method.params, bindings, strict=True)),
+        facts,
     )
 
 
-def conjunctive_facts(pre: Formula, params: Sequence[str], values: Sequence[str]) -> tuple[Atom, ...]:
-    """The positive atoms of a precondition made only of literals: under a binding that satisfied it,
-    each of them held, so they follow from the binding alone."""
-    env = dict(zip(params, values, strict=True))
-    atoms = (lit.formula for lit in conjuncts(pre) if lit.kind == "pos")
-    return tuple(dict.fromkeys(Atom(a.predicate, tuple(env.get(t, t) for t in a.args)) for a in atoms))  # type: ignore[union-attr]
+def _facts(templates: Sequence[tuple[str, tuple]], values: Sequence[str]) -> tuple[Atom, ...]:
+    """The positive atoms of a literal-only precondition under the binding that satisfied it (each of
+    them held, so they follow from the binding alone)."""
+    return tuple(
+        [
+            Atom(pred, tuple([values[t] if t.__class__ is int else t[0] for t in args]))
+            for pred, args in templates
+        ]
+    )
 
 
 def satisfied_facts(f: Formula, env: dict[str, str], state: State, universe: Universe) -> list[Atom] | None:

@@ -67,6 +67,7 @@ class CMethod:
         "complex",
         "check",
         "deletes",
+        "facts",
     )
 
     def __init__(self, method: Method, index: int) -> None:
@@ -85,6 +86,9 @@ class CMethod:
         # What its primitive subtasks delete for sure: (predicate, argument template) where a template
         # entry is a binding index, or a constant as a 1-tuple.
         self.deletes: tuple[tuple[str, tuple[int | tuple[str], ...]], ...] = ()
+        # The positive atoms of a literal-only precondition, as templates like ``deletes``: under the
+        # chosen bindings they are the facts that satisfied it.
+        self.facts: tuple[tuple[str, tuple[int | tuple[str], ...]], ...] = ()
 
 
 class CTask:
@@ -172,6 +176,7 @@ class Program:
             cm.check = self.gen.checker(m.name, m.params, lits)
         refs = [self.ref(s) for s in m.network.subtasks]
         cm.deletes = self._deletes(m)
+        cm.facts = _fact_templates(m)
         cm.subtasks = self._subtasks_fn(m, refs)
         if order is not None:
             cm.expand = self._expand_fn(m, refs, order)
@@ -295,6 +300,16 @@ def _dedupe(lits: list[Lit]) -> list[Lit]:
             seen.add(key)
             out.append(lit)
     return out
+
+
+def _fact_templates(m: Method) -> tuple[tuple[str, tuple[int | tuple[str], ...]], ...]:
+    slot = {p.name: i for i, p in enumerate(m.params)}
+    atoms = [lit.formula for lit in conjuncts(m.precondition) if lit.kind == "pos"]
+    out = dict.fromkeys(
+        (a.predicate, tuple(slot[t] if is_var(t) and t in slot else (t,) for t in a.args))  # type: ignore[union-attr]
+        for a in atoms
+    )
+    return tuple(out)
 
 
 def _sure_deletes(eff: Effect) -> list[Atom]:

@@ -40,7 +40,7 @@ from services.planner.model import (
     is_var,
 )
 from services.planner.plan import Plan, PlanResult, Status
-from services.planner.program import PRIMITIVE, SEQUENCE, CMethod, CTask, Program
+from services.planner.program import COMPOUND, PRIMITIVE, SEQUENCE, CMethod, CTask, Program
 
 STRATEGIES = ("first", "random")
 
@@ -70,6 +70,7 @@ class Planner:
         self._all_linear = all(m.network.linear() is not None for m in domain.methods)
         self._programs: dict[bool, Program] = {}
         self._cache: dict[Any, Any] = {}
+        self._networks: dict[Any, tuple[TaskNetwork, tuple[Subtask, ...] | None]] = {}
         self._epoch = 0
         self.program(True)  # the interleaving program is compiled when a search first needs it
 
@@ -149,8 +150,7 @@ class Planner:
         tasks run one after another, whole subtree by whole subtree, in any order its ordering allows:
         fast, and every plan it finds is valid), then, if that finds nothing, with every interleaving.
         ``interleave`` skips the sequenced phase (enumeration needs every interleaving anyway)."""
-        network = tasks if isinstance(tasks, TaskNetwork) else _sequence(tasks)
-        order = network.linear()
+        network, order = self._prepared(tasks)
         initial = [(a.predicate, a.args) for a in facts]
         if self._all_linear and order is not None:
             phases = [False]
@@ -192,9 +192,25 @@ class Planner:
             if found_any:
                 return
 
+    def _prepared(
+        self, tasks: Sequence[Subtask] | TaskNetwork
+    ) -> tuple[TaskNetwork, tuple[Subtask, ...] | None]:
+        """The task network and its one order (if any), remembered for the networks seen most recently:
+        a behaviour API plans the same few intents over and over."""
+        key = tasks if isinstance(tasks, TaskNetwork) else tuple(tasks)
+        found = self._networks.get(key)
+        if found is None:
+            network = tasks if isinstance(tasks, TaskNetwork) else _sequence(tasks)
+            if len(self._networks) >= 256:
+                self._networks.clear()
+            found = self._networks[key] = (network, network.linear())
+        return found
+
     def _roots(self, prog: Program, network: TaskNetwork, params: Sequence[Param]) -> Iterator[list[tuple]]:
         """The initial network's task items, once per binding of its variables (usually exactly once)."""
-        refs = [prog.ref(s) for s in network.subtasks]
+        refs = self._cache.get(("refs", id(prog), network))
+        if refs is None:
+            refs = self._cache[("refs", id(prog), network)] = [prog.ref(s) for s in network.subtasks]
         variables = {a for s in network.subtasks for a in s.args if is_var(a)}
         constraints = network.constraints
         if not variables and not params and isinstance(constraints, And) and not constraints.args:
@@ -349,6 +365,10 @@ def _total_order(
     steps: list = []
     decs: list = []
     stack: list = []
+    # Open decompositions of recursive tasks on this branch, (task, args, state hash) -> count, so a
+    # cycle is found in O(1) however deep the recursion; `opened` undoes its changes on backtracking.
+    open_: dict[tuple, int] = {}
+    opened: list[tuple[tuple, int]] = []
     uid = next_uid
     max_depth = run.max_depth
     deadline = run.deadline
@@ -363,15 +383,7 @@ def _total_order(
                         steps.append(item)
                         agenda = rest
                         continue
-                elif kind == SEQUENCE:
-                    net = item[1]
-                    ready = [j for j, node in enumerate(net) if not node[1]]
-                    if len(ready) == 1:
-                        agenda = _next_in_sequence(net, ready[0], rest)
-                        continue
-                    choices = _sequence_choices(net, ready, rest, rng)
-                    stack.append((choices, item, rest, None, len(trail), len(steps), len(decs)))
-                else:
+                elif kind == COMPOUND:
                     expansions += 1
                     if deadline is not None and not expansions & 63 and perf_counter() > deadline:
                         run.timed_out = True
@@ -381,23 +393,47 @@ def _total_order(
                     h = trail[-1][2] if trail else 0
                     if max_depth and depth > max_depth:
                         run.bounded += 1
-                    elif task.recursive and _repeats(ctx, task, args, h):
+                    elif task.recursive and (task, args, h) in open_:
                         run.cycles += 1
                     else:
                         mark = len(trail)
                         here = (task, args, h, mark, depth, ctx)
-                        stack.append(
-                            (alternatives(task, args), item, rest, here, mark, len(steps), len(decs))
-                        )
+                        alts = alternatives(task, args)
+                        stack.append((alts, item, rest, here, mark, len(steps), len(decs), len(opened)))
+                elif kind == _END:
+                    key = item[1]
+                    n = open_[key] - 1
+                    if n:
+                        open_[key] = n
+                    else:
+                        del open_[key]
+                    opened.append((key, -1))
+                    agenda = rest
+                    continue
+                else:
+                    net = item[1]
+                    ready = [j for j, node in enumerate(net) if not node[1]]
+                    if len(ready) == 1:
+                        agenda = _next_in_sequence(net, ready[0], rest)
+                        continue
+                    choices = _sequence_choices(net, ready, rest, rng)
+                    stack.append((choices, item, rest, None, len(trail), len(steps), len(decs), len(opened)))
             elif goal is None or goal():
                 yield steps, decs
             # Take the next alternative of the innermost open choice, backtracking as far as needed.
             while stack:
-                alts, item, rest, here, mark, n_steps, n_decs = stack[-1]
+                alts, item, rest, here, mark, n_steps, n_decs, n_opened = stack[-1]
                 if len(trail) > mark:
                     undo(mark)
                 del steps[n_steps:]
                 del decs[n_decs:]
+                while len(opened) > n_opened:
+                    key, change = opened.pop()
+                    n = open_.get(key, 0) - change
+                    if n:
+                        open_[key] = n
+                    else:
+                        del open_[key]
                 alt = next(alts, None)
                 if alt is None:
                     stack.pop()
@@ -407,6 +443,11 @@ def _total_order(
                     agenda = b
                     break
                 decs.append((item, method, b, uid, facts_now(method, b) if method.complex else None))
+                if here[0].recursive:
+                    key = here[:3]
+                    open_[key] = open_.get(key, 0) + 1
+                    opened.append((key, 1))
+                    rest = ((_END, key, None, -1, None), rest)
                 agenda = method.expand(b, rest, uid, here)
                 uid += method.size
                 break
@@ -414,6 +455,9 @@ def _total_order(
                 return
     finally:
         run.expansions += expansions
+
+
+_END = 3  # agenda item closing a recursive task's decomposition: ``(_END, key, None, -1, None)``
 
 
 def _next_in_sequence(net: tuple, j: int, rest: Any) -> Any:

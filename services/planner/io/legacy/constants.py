@@ -11,11 +11,14 @@ from collections.abc import Iterator, Sequence
 
 from services.planner.io.legacy.inference import Signatures
 from services.planner.io.legacy.lexicon import Lexicon, number_kind, number_name
-from services.planner.io.legacy.names import slug
+from services.planner.io.legacy.names import fresh, slug
 from services.planner.io.legacy.records import LegacyMethod, Term, Words, is_var
 from services.planner.io.legacy.report import RepairLog
 from services.planner.io.legacy.vocabulary import LATTICE, VOCABULARY
 from services.planner.model import Param, Pos
+
+# The names integers take (``ms300``, ``n3``): a phrase never takes one, even before the integer is met.
+_NUMBER = re.compile(r"(ms|n)[0-9]+")
 
 
 class Constants:
@@ -98,13 +101,13 @@ class Constants:
         if text in self.phrase_of:
             return self.phrase_of[text]
         name = slug(text)
-        if self.types.get(name, "phrase") != "phrase":
-            name = "say-" + name  # the same word as a symbol (e.g. "left"): keep the two apart
-        # Compared case-sensitively, unlike names.fresh: kept as the original import named phrases.
-        base, n = name, 1
-        while name in self.types:
-            n += 1
-            name = f"{base}-{n}"
+        # Names are compared case-insensitively, as everywhere in the import: a parser may fold case,
+        # and then "upperLeft" said must not become the direction upperLeft.
+        same = [t for c, t in self.types.items() if c.lower() == name]
+        if any(t != "phrase" for t in same) or _NUMBER.fullmatch(name):
+            # The same word as a symbol (e.g. "left"), or an integer constant's name: keep the two apart.
+            name = "say-" + name
+        name = fresh(name, self.types)
         self.types[name] = "phrase"
         self.phrase_of[text] = name
         self.phrases[name] = text

@@ -32,6 +32,7 @@ from services.planner.model import (
     Method,
     Ordering,
     Param,
+    Pos,
     Predicate,
     Subtask,
     Task,
@@ -68,11 +69,37 @@ class _Importer:
         self.model, self.name = model, name
         self.repairs = RepairLog(model.repairs)
         methods, self.spelling = unify_names(model, self.repairs)
+        methods = self._not_actions(methods)
         arities = fix_arities(methods, model.actions, self.spelling, self.repairs)
         self.methods, self.pred_arity = arities.methods, arities.predicates
-        self.signatures, self.var_types = infer_types(self.methods, arities.callables, self.repairs)
+        self.signatures, self.var_types = infer_types(self.methods, arities.tasks, self.repairs)
         self.constants = Constants(self.repairs)
         self.constants.collect(self.methods, self.signatures)
+
+    def _not_actions(self, methods: list[LegacyMethod]) -> list[LegacyMethod]:
+        """The methods that define a task: a name that is an action is one, never a task.
+
+        The original tried its actions before its methods, so a method of an action never ran.
+        """
+        declared: dict[str, Pos] = {}
+        for a in self.model.actions:
+            declared.setdefault(self.spelling[a.name.lower()], a.pos)
+        kept = []
+        for m in methods:
+            name = m.task.name
+            if name in PRIMITIVES or name in declared:
+                where = "one of the robot's actions" if name in PRIMITIVES else "an action"
+                pos = declared.get(name, NOWHERE)
+                at = f" (declared at {pos.file}:{pos.line})" if pos != NOWHERE else ""
+                self.repairs.note(
+                    "method-of-action",
+                    f"method {m.name} defines {name}, which is {where}{at}; dropped "
+                    "(the original ran the action and never tried its methods)",
+                    m.pos,
+                )
+            else:
+                kept.append(m)
+        return kept
 
     def run(self) -> Imported:
         # Declared in this order (keyword arguments run left to right), which fixes the report's order.
@@ -118,7 +145,8 @@ class _Importer:
         return tuple(tasks)
 
     def _undefined(self, name: str) -> None:
-        first = next(c.pos for m in self.methods for c in m.subtasks if c.name == name)
+        # Every task comes from a method head or a call; one that no method defines, from a call.
+        first = next((c.pos for m in self.methods for c in m.subtasks if c.name == name), NOWHERE)
         self.repairs.note(
             "undefined-task",
             f"task {name} is not defined by the model (no method); declared so the model is well-formed, plans through it fail",
@@ -135,8 +163,13 @@ class _Importer:
         for a in self.model.actions:
             name = self.spelling[a.name.lower()]
             if name not in PRIMITIVES:
-                actions.append(Action(name, tuple(Param(p, "object") for p in a.params)))
-        return tuple(dict((a.name, a) for a in actions).values())
+                params = tuple(Param(p, "object") for p in _unique_vars(a.params))
+                actions.append(Action(name, params, pos=a.pos))
+        # The first declaration of a name wins, as it fixed the arity its calls were trimmed to.
+        first: dict[str, Action] = {}
+        for action in actions:
+            first.setdefault(action.name, action)
+        return tuple(first.values())
 
     def _method(self, m: LegacyMethod) -> Method:
         types = self.var_types[m.name]

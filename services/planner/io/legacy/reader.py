@@ -267,8 +267,8 @@ def read_legacy_files(*paths: str | Path) -> LegacyModel:
     )
 
 
-def read_calls(text: str, file: str) -> list[Call]:
-    """The lists of a state or request text, read as calls.
+def read_calls(text: str, file: str, expected: str = "a fact such as (level l2)") -> list[Call]:
+    """The lists of a state or request text, read as calls (``expected`` says what one is, for errors).
 
     Its syntax repairs are not kept: a state or request is checked against the model instead.
     """
@@ -277,6 +277,6 @@ def read_calls(text: str, file: str) -> list[Call]:
     for item in top_level(reader.src, reader.repairs):
         call = reader._call(item) if isinstance(item, Group) else None
         if call is None:
-            raise HddlError(Diagnostic(f"expected a fact such as (level l2), found '{flat(item)}'", item.pos))
+            raise HddlError(Diagnostic(f"expected {expected}, found '{flat(item)}'", item.pos))
         calls.append(call)
     return calls

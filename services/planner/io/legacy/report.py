@@ -47,6 +47,8 @@ KINDS: dict[str, str] = {
     "parameters-filled": "method :parameters filled with the variables actually used",
     "extra-arguments": "extra task arguments dropped (the original ignored them)",
     "missing-arguments": "calls with too few arguments (left for the validator to reject)",
+    "short-head": "method heads narrower than their task padded with variables they ignore",
+    "method-of-action": "methods of a name that is an action dropped (the original ran the action)",
     "unbound-variable": "variables bound by neither the task nor the precondition",
     "predicate-inferred": "predicates declared from their use, with their arity",
     "arity-mismatch": "predicates used with different arities",

@@ -67,7 +67,8 @@ class _ProblemBuilder:
         return Scenario(problem, Lexicon(self.phrases, self.numbers), tuple(self.repairs))
 
     def _request(self, text: str) -> Subtask:
-        calls = read_calls(text if text.lstrip().startswith("(") else f"({text})", "<request>")
+        text = text if text.lstrip().startswith("(") else f"({text})"
+        calls = read_calls(text, "<request>", "a task such as (instruct misty)")
         if len(calls) != 1:
             raise HddlError(Diagnostic(f"expected one task to plan, found {len(calls)}", Pos("<request>")))
         call = calls[0]
@@ -83,12 +84,12 @@ class _ProblemBuilder:
             )
         if len(call.args) > len(params):
             self.repairs.append(extra_arguments(signature.name, len(params), call))
-        args = tuple(self._arg(a, p.type) for a, p in zip(call.args, params, strict=False))
+        args = tuple(self._arg(a, p.type, call) for a, p in zip(call.args, params, strict=False))
         return Subtask("_t0", signature.name, args, call.pos)
 
     def _fact(self, call: Call) -> Atom | None:
         pred = self.preds.get(call.name.lower())
-        shown = "(" + " ".join([call.name, *(show(a) for a in call.args)]) + ")"
+        shown = _shown(call)
         if pred is None:
             self.repairs.note(
                 "fact-ignored", f"the model never tests '{call.name}'; fact {shown} dropped", call.pos
@@ -101,17 +102,23 @@ class _ProblemBuilder:
                 call.pos,
             )
             return None
-        return Atom(pred.name, tuple(self._arg(a, "object") for a in call.args), call.pos)
+        return Atom(pred.name, tuple(self._arg(a, "object", call) for a in call.args), call.pos)
 
-    def _arg(self, arg: Term, slot: str) -> str:
+    def _arg(self, arg: Term, slot: str, call: Call) -> str:
+        """A fact's or the task's argument as a constant; ``call`` is where it stands, for messages."""
         if isinstance(arg, Words):
             return self._phrase(arg.text)
         if isinstance(arg, int):
             kind = number_kind(slot)
             return self._known(number_name(arg, kind), kind, number=arg)
         if arg.startswith("?"):
+            what = "task" if call.pos.file == "<request>" else "fact"
             raise HddlError(
-                Diagnostic(f"a state or request names constants, not variables: {arg}", Pos("<facts>"))
+                Diagnostic(
+                    f"variable {arg} in the {what} {_shown(call)}: a state or request names constants, "
+                    "not variables",
+                    call.pos,
+                )
             )
         return self._known(valid_name(arg), slot)
 
@@ -133,6 +140,10 @@ class _ProblemBuilder:
             self.objects[found] = "phrase"
             self.phrases[found] = text
         return found
+
+
+def _shown(call: Call) -> str:
+    return "(" + " ".join([call.name, *(show(a) for a in call.args)]) + ")"
 
 
 def undefined_task_message(name: str, domain: Domain) -> str:
