@@ -22,6 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SET = Path("/work/shared/benchmarks/ipc2020")
 RESULTS = ROOT / "benchmarks" / "results"
 TRACKS = ("total-order", "partial-order")
+VERIFY_GRACE = 60.0  # seconds past the limit a worker may take to verify its plan before it is killed
 
 
 def problems(base: Path, tracks: list[str], domains: list[str]) -> list[tuple[str, str, Path, Path]]:
@@ -58,6 +59,8 @@ def run_one(domain_file: str, problem_file: str, timeout: float) -> dict:
     row["reason"] = result.reason
     if result.plan is not None:
         row["steps"] = len(result.plan.steps)
+        # Report the planning result first: if verifying overruns, the parent still has it.
+        print(json.dumps({**row, "problems": ["not verified: the verifier ran out of time"]}), flush=True)
         try:
             from services.planner.verify import verify
         except ImportError:
@@ -80,8 +83,12 @@ def run_subprocess(domain_file: Path, problem_file: Path, timeout: float) -> dic
     cmd = [sys.executable, __file__, "--one", str(domain_file), str(problem_file), "--timeout", str(timeout)]
     start = time.perf_counter()
     try:
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout + 30, cwd=ROOT)
-    except subprocess.TimeoutExpired:
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout + VERIFY_GRACE, cwd=ROOT)
+    except subprocess.TimeoutExpired as err:
+        out = err.stdout.decode() if isinstance(err.stdout, bytes) else (err.stdout or "")
+        partial = [ln for ln in out.splitlines() if ln.startswith("{")]
+        if partial:
+            return json.loads(partial[-1])
         return {"status": "killed", "parse": 0.0, "search": time.perf_counter() - start, "valid": None}
     lines = [ln for ln in done.stdout.splitlines() if ln.startswith("{")]
     if done.returncode != 0 or not lines:

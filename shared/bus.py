@@ -70,7 +70,8 @@ class BusError(RuntimeError):
 
 @dataclass(frozen=True, slots=True)
 class Received:
-    """How a message arrived: its key and its attachment's data (empty when the sender gave none)."""
+    """How a message arrived: its key, its attachment's data (empty when the sender gave none) and when
+    the bus took it from Zenoh (``received_ns``, before it waited in the subscription's queue)."""
 
     key: str
     traceparent: str = ""
@@ -175,10 +176,10 @@ class _Worker:
 class Subscription:
     """A subscriber, queryable or presence watch, with its worker; ``close()`` undeclares it."""
 
-    def __init__(self, key: str, worker: _Worker) -> None:
+    def __init__(self, key: str, worker: _Worker, entity: Any) -> None:
         self.key = key
         self._worker = worker
-        self._entity: Any = None
+        self._entity = entity
 
     @property
     def drops(self) -> int:
@@ -223,7 +224,10 @@ class Bus:
     def publish(self, key: str, msg: msgspec.Struct) -> None:
         """Put ``msg`` on ``key``, with its attachment."""
         payload = encode(msg)
-        self._publisher(key).put(payload, attachment=self._attachment(msg))
+        try:
+            self._publisher(key).put(payload, attachment=self._attachment(msg))
+        except zenoh.ZError as err:
+            raise BusError(f"cannot publish on {key!r}: {err}") from None
 
     def _publisher(self, key: str) -> zenoh.Publisher:
         publisher = self._publishers.get(key)
@@ -272,9 +276,7 @@ class Bus:
             with _context(msg, received):
                 on_message(msg, received)
 
-        sub = self._subscription(key, deliver)
-        sub._entity = self._declare(key, lambda: self._session.declare_subscriber(key, sub._worker.offer))
-        return sub
+        return self._subscription(key, deliver, lambda offer: self._session.declare_subscriber(key, offer))
 
     # ---- query / queryable -------------------------------------------------------------------------
     def queryable(
@@ -310,9 +312,7 @@ class Bus:
                     for msg in _replies(result):
                         query.reply(key, encode(msg), encoding=JSON, attachment=self._attachment(msg))
 
-        sub = self._subscription(key, answer)
-        sub._entity = self._declare(key, lambda: self._session.declare_queryable(key, sub._worker.offer))
-        return sub
+        return self._subscription(key, answer, lambda offer: self._session.declare_queryable(key, offer))
 
     def query(
         self, key: str, request: msgspec.Struct | None, reply_type: type[T], *, timeout: float = 2.0
@@ -401,15 +401,23 @@ class Bus:
             alive = sample.kind == zenoh.SampleKind.PUT
             on_change(Presence(route.service or "", route.instance or "", alive))
 
-        sub = self._subscription(key, deliver)
-        sub._entity = self._declare(
-            key, lambda: self._session.liveliness().declare_subscriber(key, sub._worker.offer, history=True)
+        liveliness = self._session.liveliness()
+        return self._subscription(
+            key, deliver, lambda offer: liveliness.declare_subscriber(key, offer, history=True)
         )
-        return sub
 
     # ---- plumbing ----------------------------------------------------------------------------------
-    def _subscription(self, key: str, handle: Callable[[Any, int], None]) -> Subscription:
-        sub = Subscription(key, _Worker(key, handle, self.queue_size))
+    def _subscription(
+        self, key: str, handle: Callable[[Any, int], None], declare: Callable[[Callable[[Any], None]], Any]
+    ) -> Subscription:
+        """A worker running ``handle``, and the Zenoh entity ``declare`` makes to feed it."""
+        worker = _Worker(key, handle, self.queue_size)
+        try:
+            entity = self._declare(key, lambda: declare(worker.offer))
+        except BusError:
+            worker.stop()
+            raise
+        sub = Subscription(key, worker, entity)
         with self._lock:
             self._subscriptions.append(sub)
         return sub

@@ -45,7 +45,8 @@ def configure(service: str, instance: str, level: str = "info", *, stream: IO[st
         cache_logger_on_first_use=False,  # so configure() may be called again (tests, `sar up`)
     )
     handler = logging.StreamHandler(out)
-    handler.setFormatter(structlog.stdlib.ProcessorFormatter(processor=render, foreign_pre_chain=shared))
+    foreign = [*shared, structlog.stdlib.add_logger_name, structlog.processors.format_exc_info]
+    handler.setFormatter(structlog.stdlib.ProcessorFormatter(processor=render, foreign_pre_chain=foreign))
     root = logging.getLogger()
     root.handlers = [handler]
     root.setLevel(_level(level))

@@ -1,7 +1,8 @@
 """The messages services exchange over the bus, and the one codec for them (JSON, decoded strictly).
 
-Every message carries an ``id``, its ``origin`` (service and instance) and a ``time`` (UTC), and a ``type``
-tag naming its class, so a recorder can decode anything it sees with ``decode(data, Message)``. An
+Every message carries an ``id``, its ``origin`` (service and instance) and a ``time`` (UTC): required on
+the wire, filled in (id, time) when built in Python. A ``type`` tag names its class, so a recorder can
+decode anything it sees with ``decode(data, AnyMessage)``. An
 intent's ``id`` flows into its script and every event of that script as ``intent_id``, so a trace can be
 followed from state to robot motion. :class:`Attachment` is the correlation data that rides beside each
 message in the Zenoh attachment (see ``shared/bus.py``).

@@ -35,12 +35,12 @@ START_TIMEOUT = 10.0
 
 
 class RouterProcess:
-    """A Zenoh router in a subprocess, listening on a free loopback port; ``stop()`` ends it."""
+    """A Zenoh router in a subprocess, listening on a free loopback port; ``close()`` ends it."""
 
     def __init__(self, timeout: float = START_TIMEOUT) -> None:
         self._dir = tempfile.TemporaryDirectory(prefix="sar-router-")
         ready = Path(self._dir.name) / "endpoints"
-        self._log = open(Path(self._dir.name) / "log", "w+b")  # noqa: SIM115 - closed in stop()
+        self._log = open(Path(self._dir.name) / "log", "w+b")  # noqa: SIM115 - closed in close()
         args = [sys.executable, "-m", "shared.testing", "router", "--ready-file", str(ready)]
         self.process = subprocess.Popen(
             args, cwd=ROOT, env=_child_env({}), stdout=self._log, stderr=subprocess.STDOUT
@@ -76,7 +76,7 @@ def start_router(*, in_process: bool = False) -> Iterator[RouterProcess | Router
 
 
 class ServiceProcess:
-    """A ``python -m <module>`` subprocess whose ``SAR_*`` environment is a bus config."""
+    """A ``python -m <module>`` subprocess whose ``SAR_*`` environment is a bus config; use it with ``with``."""
 
     def __init__(
         self,
@@ -90,7 +90,7 @@ class ServiceProcess:
     ) -> None:
         self.module = module
         self.instance = config.instance
-        self._log = tempfile.TemporaryFile(prefix="sar-service-")  # noqa: SIM115 - closed in stop()
+        self._log = tempfile.TemporaryFile(prefix="sar-service-")  # noqa: SIM115 - closed in __exit__
         self.process = subprocess.Popen(
             [sys.executable, "-m", module, *args],
             cwd=ROOT,

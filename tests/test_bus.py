@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import json
+import logging
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -292,7 +293,7 @@ def test_a_full_queue_drops_and_counts(config: BusConfig) -> None:
         assert wait_until(lambda: sub.drops + 1 + 2 >= 10)  # one in the callback, two queued
         release.set()
         assert wait_until(lambda: len(handled) + sub.drops == 10)
-        assert sub.drops == 7
+        assert sub.drops in (7, 8)  # 8 if every sample came before the worker took the first
 
 
 def test_presence_appears_and_disappears(bus: Bus, config: BusConfig, echo: None) -> None:
@@ -310,10 +311,14 @@ def test_presence_appears_and_disappears(bus: Bus, config: BusConfig, echo: None
 # ---- logging ---------------------------------------------------------------------------------------
 @pytest.fixture
 def log_lines() -> Iterator[io.StringIO]:
+    root = logging.getLogger()
+    handlers, level = root.handlers[:], root.level
     out = io.StringIO()
     logs.configure("test", "pytest", "info", stream=out)
     yield out
     structlog.reset_defaults()
+    root.handlers = handlers
+    root.setLevel(level)
 
 
 def test_logs_in_a_callback_carry_the_message_ids(bus: Bus, log_lines: io.StringIO) -> None:

@@ -12,6 +12,8 @@ actions, rendered back through the lexicon, must be the same, scenario by scenar
 from __future__ import annotations
 
 import argparse
+import random
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -600,3 +602,205 @@ def test_repeated_methods_kept_once() -> None:
     dropped = [r for r in imported.repairs if r.kind == "duplicate-method" and r.message.endswith("dropped")]
     general = read_legacy(GENERAL.read_text(), str(GENERAL)).methods
     assert len(dropped) == len(general) - 2 and all(r.pos.file == str(GENERAL) for r in dropped)
+
+
+# --- regressions: bad or unusual input is repaired or named, never a traceback ----------------------
+
+
+def _file(tmp_path: Path, text: str, name: str = "t.hddl") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _messages(imported: Imported, kind: str) -> list[str]:
+    return [str(r) for r in imported.repairs if r.kind == kind]
+
+
+def _plan_of(imported: Imported, facts: str, task: str) -> list[Step] | None:
+    parser = pytest.importorskip("services.planner.io.parser")
+    domain = parser.parse_domain(write_domain(imported.domain), "out.hddl")
+    search = pytest.importorskip("services.planner.search")
+    scenario = legacy_problem(imported, facts, task)
+    result = search.plan(domain, scenario.problem, strategy="first")
+    lexicon = imported.lexicon.merged(scenario.lexicon)
+    return None if result.plan is None else [lexicon.render_step(s.name, s.args) for s in result.plan.steps]
+
+
+def _valid(imported: Imported) -> None:
+    parser = pytest.importorskip("services.planner.io.parser")
+    validate = pytest.importorskip("services.planner.validate")
+    assert validate.validate(parser.parse_domain(write_domain(imported.domain), "out.hddl")) == []
+
+
+def test_declared_action_nothing_calls(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # It used to be declared as a task as well, and a task nothing calls crashed with StopIteration.
+    path = _file(tmp_path, "(:action A :parameters (?x))\n")
+    imported = import_legacy(path)
+    assert imported.domain.tasks == ()
+    assert [(a.name, [p.name for p in a.params]) for a in imported.domain.actions][-1] == ("A", ["?x"])
+    _valid(imported)
+    assert _run(str(path), "-o", str(tmp_path / "o.hddl"), "--summary") == 0
+    out, err = capsys.readouterr()
+    assert err == "" and "imported 0 methods, 0 tasks, 7 actions" in out
+
+
+def test_declared_action_is_an_action_only(tmp_path: Path) -> None:
+    path = _file(
+        tmp_path,
+        "(:action A :parameters (?x))\n"
+        "(:method m :parameters () :task (go) :ordered-subtasks (and (A center) (SayText hi)))\n"
+        "(:method a :parameters () :task (A ?y) :ordered-subtasks (and (Nod)))\n",
+    )
+    imported = import_legacy(path)
+    # Called, it used to be declared twice (as a task and an action), which the validator rejected.
+    assert [t.name for t in imported.domain.tasks] == ["go"]
+    assert [a.name for a in imported.domain.actions].count("A") == 1
+    assert [m.name for m in imported.domain.methods] == ["m"]
+    assert _messages(imported, "method-of-action") == [
+        f"{path}:3: method a defines A, which is an action (declared at {path}:1); dropped "
+        "(the original ran the action and never tried its methods)"
+    ]
+    _valid(imported)
+    assert _plan_of(imported, "", "go") == [("A", ("center",)), (SAY, ("hi",))]
+
+
+def test_narrow_first_method_head_is_padded(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The first method's head names fewer arguments than a later one's: building the task crashed (zip).
+    path = _file(
+        tmp_path,
+        '(:method m1 :parameters () :task (go) :ordered-subtasks (and (SayText "hi")))\n'
+        "(:method m2 :parameters (?a ?b) :task (go ?a ?b)\n"
+        "    :ordered-subtasks (and (SayText ?a) (LookInDirection ?b)))\n"
+        "(:action SayText :parameters (?text))\n(:action LookInDirection :parameters (?direction))\n",
+    )
+    imported = import_legacy(path)
+    # The task takes the widest head's arguments; the narrower head ignores the ones it does not name.
+    assert _messages(imported, "short-head") == [
+        f"{path}:1: task go takes 2 argument(s) (method m2 at {path}:2) but method m1 names 0; "
+        "padded with ?arg1 ?arg2, which it ignores as the original did"
+    ]
+    (go,) = imported.domain.tasks
+    assert [p.name for p in go.params] == ["?arg1", "?arg2"]
+    m1 = imported.domain.methods[0]
+    assert m1.task_args == ("?arg1", "?arg2") and [p.name for p in m1.params] == ["?arg1", "?arg2"]
+    _valid(imported)
+    # As in the original, the first method takes the wider call and ignores its arguments.
+    plan = [(SAY, ("hi",))]
+    assert Reference(imported.legacy, []).plan("go", Words("x"), "center") == plan
+    assert _plan_of(imported, "", 'go "x" center') == plan
+    assert _run(str(path), "-o", str(tmp_path / "o.hddl"), "--summary") == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_phrase_names_differ_from_constants_in_any_case(tmp_path: Path) -> None:
+    # "upperLeft" said became `upperleft` beside the direction `upperLeft`: one name to a case-folding parser.
+    path = _file(
+        tmp_path,
+        "(:method m :parameters () :task (go)\n"
+        '    :ordered-subtasks (and (LookInDirection upperLeft) (SayText "upperLeft") (SayText "ms300")\n'
+        "        (Pause 300)))\n",
+    )
+    imported = import_legacy(path)
+    assert _messages(imported, "phrase") == [
+        f'{path}:2: "upperLeft" is the phrase constant say-upperleft',
+        f'{path}:2: "ms300" is the phrase constant say-ms300',
+    ]
+    assert imported.lexicon.phrases == {"say-upperleft": "upperLeft", "say-ms300": "ms300"}
+    assert imported.lexicon.numbers == {"ms300": 300}
+    names = [c.name.lower() for c in imported.domain.constants]
+    assert len(set(names)) == len(names)
+    _valid(imported)
+    assert _plan_of(imported, "", "go") == [
+        (LOOK, ("upperLeft",)),
+        (SAY, ("upperLeft",)),
+        (SAY, ("ms300",)),
+        (PAUSE, (300,)),
+    ]
+
+
+def test_variables_in_a_request_are_named_where_they_are(
+    misty: Imported, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A variable in the task was reported as being in <facts>.
+    rule = "a state or request names constants, not variables"
+    with pytest.raises(HddlError) as err:
+        legacy_problem(misty, "(level l1)", "repeat ?x")
+    assert str(err.value) == f"<request>:1:1: variable ?x in the task (repeat ?x): {rule}"
+    with pytest.raises(HddlError) as err:
+        legacy_problem(misty, "(level l1)", " (find ?x)")
+    assert str(err.value) == f"<request>:1:3: variable ?x in the task (find ?x): {rule}"
+    with pytest.raises(HddlError) as err:
+        legacy_problem(misty, "(level l1)\n(needsToBe ?p spin right)", "instruct")
+    assert str(err.value) == f"<facts>:2:2: variable ?p in the fact (needsToBe ?p spin right): {rule}"
+    with pytest.raises(HddlError) as err:
+        legacy_problem(misty, "(level l1)", "")
+    assert str(err.value) == "<request>:1:1: expected a task such as (instruct misty), found '()'"
+    code = _run(str(MISTY), "-o", str(tmp_path / "m.hddl"), "--summary", "--task", "repeat ?x")
+    assert code == 2
+    err_text = capsys.readouterr().err
+    assert err_text == f"<request>:1:1: variable ?x in the task (repeat ?x): {rule}\n"
+    assert "Traceback" not in err_text
+
+
+def test_command_names_invalid_output_at_its_source(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The validator's findings were placed in the output file, which is then not even written.
+    path = _file(
+        tmp_path, "(:method m :parameters () :task (go)\n    :ordered-subtasks (and (PointAt left)))\n"
+    )
+    out = tmp_path / "o.hddl"
+    assert _run(str(path), "-o", str(out), "--summary") == 2
+    err = capsys.readouterr().err
+    assert err == (
+        f"{path}:2:29: the imported domain does not validate: "
+        "'PointAt' takes 2 argument(s), given 1 in method 'm'\n"
+    )
+    assert "Traceback" not in err and not out.exists()
+
+
+# Tokens as the dialect's reader splits them; whitespace kept so that damage keeps the line numbers.
+_TOKENS = re.compile(r'"[^"]*"|[()]|[^\s()"]+|\s+')
+
+
+def _damaged(text: str, rng: random.Random) -> str:
+    """``text`` with random tokens deleted or duplicated; in half the copies parentheses and quotes too."""
+    toks = _TOKENS.findall(text)
+    parens = rng.random() < 0.5
+    spots = [i for i, t in enumerate(toks) if not t.isspace() and (parens or t not in ("(", ")"))]
+    for _ in range(rng.randint(1, 8)):
+        i, op = rng.choice(spots), rng.random()
+        if op < 0.4:
+            toks[i] = ""
+        elif op < 0.7:
+            toks[i] = f"{toks[i]} {toks[i]}"
+        elif op < 0.85 and parens:
+            toks[i] = rng.choice(["(", ")", '"'])
+        else:
+            toks[i] = f"{toks[i]} {toks[rng.choice(spots)]}"
+    return "".join(toks)
+
+
+def test_damaged_models_fail_with_a_place(tmp_path: Path) -> None:
+    """Randomly damaged copies of the original models: imported, or an HddlError naming file:line.
+
+    What imports must also be named at its place by the validator (the command's next check), and
+    some copies must get through, or the damage would test the reader only.
+    """
+    validate = pytest.importorskip("services.planner.validate")
+    rng = random.Random(20240311)
+    texts = [m.read_text() for m in (MISTY, GENERAL, TANGRAM)]
+    imported_ok = failed = 0
+    for k in range(80):
+        path = _file(tmp_path, _damaged(rng.choice(texts), rng), f"damaged-{k}.hddl")
+        try:
+            imported = import_legacy(path)
+        except HddlError as err:
+            assert re.match(rf"{re.escape(str(path))}:[1-9][0-9]*:[0-9]+: \S", str(err)), (k, str(err))
+            failed += 1
+            continue
+        for d in validate.validate(imported.domain):
+            assert d.pos.file == str(path) and d.pos.line > 0, (k, str(d))
+        imported_ok += 1
+    assert imported_ok > 15 and failed > 15, (imported_ok, failed)

@@ -77,7 +77,7 @@ class _Importer:
         self.constants.collect(self.methods, self.signatures)
 
     def _not_actions(self, methods: list[LegacyMethod]) -> list[LegacyMethod]:
-        """The methods that define a task: a name that is an action is one, never a task.
+        """The methods, less those whose head names an action: a name is an action or a task, never both.
 
         The original tried its actions before its methods, so a method of an action never ran.
         """

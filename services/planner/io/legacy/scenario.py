@@ -67,11 +67,15 @@ class _ProblemBuilder:
         return Scenario(problem, Lexicon(self.phrases, self.numbers), tuple(self.repairs))
 
     def _request(self, text: str) -> Subtask:
-        text = text if text.lstrip().startswith("(") else f"({text})"
-        calls = read_calls(text, "<request>", "a task such as (instruct misty)")
+        bare = not text.lstrip().startswith("(")  # `instruct misty`, read as `(instruct misty)`
+        calls = read_calls(f"({text})" if bare else text, "<request>", "a task such as (instruct misty)")
         if len(calls) != 1:
             raise HddlError(Diagnostic(f"expected one task to plan, found {len(calls)}", Pos("<request>")))
         call = calls[0]
+        if bare and call.pos.line == 1:  # the place in the text as given, without the added '('
+            call = msgspec.structs.replace(
+                call, pos=msgspec.structs.replace(call.pos, column=call.pos.column - 1)
+            )
         if call.name.lower() not in self.defined:
             raise HddlError(Diagnostic(undefined_task_message(call.name, self.imported.domain), call.pos))
         signature = self.tasks.get(call.name.lower()) or self.actions[call.name.lower()]
@@ -84,7 +88,7 @@ class _ProblemBuilder:
             )
         if len(call.args) > len(params):
             self.repairs.append(extra_arguments(signature.name, len(params), call))
-        args = tuple(self._arg(a, p.type, call) for a, p in zip(call.args, params, strict=False))
+        args = tuple(self._arg(a, p.type, call, "task") for a, p in zip(call.args, params, strict=False))
         return Subtask("_t0", signature.name, args, call.pos)
 
     def _fact(self, call: Call) -> Atom | None:
@@ -102,17 +106,16 @@ class _ProblemBuilder:
                 call.pos,
             )
             return None
-        return Atom(pred.name, tuple(self._arg(a, "object", call) for a in call.args), call.pos)
+        return Atom(pred.name, tuple(self._arg(a, "object", call, "fact") for a in call.args), call.pos)
 
-    def _arg(self, arg: Term, slot: str, call: Call) -> str:
-        """A fact's or the task's argument as a constant; ``call`` is where it stands, for messages."""
+    def _arg(self, arg: Term, slot: str, call: Call, what: str) -> str:
+        """A fact's or the task's argument as a constant; ``call``, the ``what`` it is in, for messages."""
         if isinstance(arg, Words):
             return self._phrase(arg.text)
         if isinstance(arg, int):
             kind = number_kind(slot)
             return self._known(number_name(arg, kind), kind, number=arg)
         if arg.startswith("?"):
-            what = "task" if call.pos.file == "<request>" else "fact"
             raise HddlError(
                 Diagnostic(
                     f"variable {arg} in the {what} {_shown(call)}: a state or request names constants, "
