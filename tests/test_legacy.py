@@ -1,6 +1,6 @@
 """The legacy importer: the original's models read, repaired, written as standard HDDL, and planned.
 
-The original models are reference data, read from /work/shared/legacy (never copied into the repo).
+The original models are reference data, read from ../shared/legacy beside the checkout (never copied into the repo).
 The scenarios are the original's own test scenarios (its behavior_gen.py) plus requests its models
 imply. Their expected plans come from a small reference interpreter of the original's semantics,
 written here independently of our planner: methods in file order, the first applicable one taken,
@@ -37,8 +37,9 @@ from services.planner.io.legacy import (
 )
 from services.planner.io.writer import write_domain, write_problem
 from services.planner.model import Atom, Domain
+from tests.conftest import LEGACY
 
-MODELS = Path("/work/shared/legacy/sarBehaviorGen/models")
+MODELS = LEGACY
 MISTY, GENERAL, TANGRAM = (MODELS / f"{n}.hddl" for n in ("misty", "general", "tangram"))
 
 pytestmark = pytest.mark.skipif(not MISTY.is_file(), reason="the original models are absent")
@@ -305,7 +306,8 @@ def _request(task: tuple[str, ...]) -> str:
 def _ours(
     imported: Imported, domain: Domain, facts: Sequence[Fact], task: tuple[str, ...]
 ) -> list[Step] | None:
-    search = pytest.importorskip("services.planner.search")
+    import services.planner.search as search
+
     scenario = legacy_problem(imported, _legacy_text(facts), _request(task))
     result = search.plan(domain, scenario.problem, strategy="first")
     if result.plan is None:
@@ -323,7 +325,8 @@ def _reference(imported: Imported, facts: Sequence[Fact], task: tuple[str, ...])
 @pytest.fixture(scope="module")
 def misty_domain(misty: Imported) -> Domain:
     """The imported domain as `sar plan` would see it: written out and read back by the project's parser."""
-    parser = pytest.importorskip("services.planner.io.parser")
+    import services.planner.io.parser as parser
+
     return parser.parse_domain(write_domain(misty.domain), "misty-standard.hddl")
 
 
@@ -499,7 +502,8 @@ def test_lexicon(misty: Imported, tmp_path: Path) -> None:
         and lex.levels["thats-right"] == 0
     )
     # Written in the project lexicon's format, so the project's own loader reads it.
-    behavior = pytest.importorskip("services.planner.behavior")
+    import services.planner.behavior as behavior
+
     (tmp_path / "l.toml").write_text(lexicon_toml(lex))
     loaded = behavior.load_lexicon(tmp_path / "l.toml")
     assert (
@@ -511,8 +515,9 @@ def test_lexicon(misty: Imported, tmp_path: Path) -> None:
 
 
 def test_output_passes_parser_and_validator(misty: Imported) -> None:
-    parser = pytest.importorskip("services.planner.io.parser")
-    validate = pytest.importorskip("services.planner.validate")
+    import services.planner.io.parser as parser
+    import services.planner.validate as validate
+
     domain = parser.parse_domain(write_domain(misty.domain), "out.hddl")
     assert validate.validate(domain) == []
     scenario = legacy_problem(
@@ -530,8 +535,9 @@ def test_task_files_before_general() -> None:
     assert imported.domain.name == "tangram-general"
     kinds = counts(imported.repairs)
     assert kinds["unbound-variable"] == 1  # lookAtTargetThenUser's ?user
-    parser = pytest.importorskip("services.planner.io.parser")
-    validate = pytest.importorskip("services.planner.validate")
+    import services.planner.io.parser as parser
+    import services.planner.validate as validate
+
     assert validate.validate(parser.parse_domain(write_domain(imported.domain), "tg.hddl")) == []
 
 
@@ -577,7 +583,8 @@ def test_command_writes_domain_lexicon_and_problem(
     assert "imported 121 methods, 34 tasks, 6 actions" in printed
     assert (tmp_path / "misty.lexicon.toml").is_file() and (tmp_path / "misty.problem.hddl").is_file()
     assert read_lexicon((tmp_path / "misty.lexicon.toml").read_text()).phrases["great-job"] == "Great job"
-    check = pytest.importorskip("sar.commands.check")
+    import sar.commands.check as check
+
     parser = argparse.ArgumentParser()
     check.register(parser.add_subparsers())
     args = parser.parse_args(["check", str(out)])
@@ -618,9 +625,11 @@ def _messages(imported: Imported, kind: str) -> list[str]:
 
 
 def _plan_of(imported: Imported, facts: str, task: str) -> list[Step] | None:
-    parser = pytest.importorskip("services.planner.io.parser")
+    import services.planner.io.parser as parser
+
     domain = parser.parse_domain(write_domain(imported.domain), "out.hddl")
-    search = pytest.importorskip("services.planner.search")
+    import services.planner.search as search
+
     scenario = legacy_problem(imported, facts, task)
     result = search.plan(domain, scenario.problem, strategy="first")
     lexicon = imported.lexicon.merged(scenario.lexicon)
@@ -628,8 +637,9 @@ def _plan_of(imported: Imported, facts: str, task: str) -> list[Step] | None:
 
 
 def _valid(imported: Imported) -> None:
-    parser = pytest.importorskip("services.planner.io.parser")
-    validate = pytest.importorskip("services.planner.validate")
+    import services.planner.io.parser as parser
+    import services.planner.validate as validate
+
     assert validate.validate(parser.parse_domain(write_domain(imported.domain), "out.hddl")) == []
 
 
@@ -788,7 +798,8 @@ def test_damaged_models_fail_with_a_place(tmp_path: Path) -> None:
     What imports must also be named at its place by the validator (the command's next check), and
     some copies must get through, or the damage would test the reader only.
     """
-    validate = pytest.importorskip("services.planner.validate")
+    import services.planner.validate as validate
+
     rng = random.Random(20240311)
     texts = [m.read_text() for m in (MISTY, GENERAL, TANGRAM)]
     imported_ok = failed = 0

@@ -616,7 +616,8 @@ def model(name: str | tuple[str, str]) -> tuple:
 
 
 def random_plan(name: str | tuple[str, str], seed: int) -> Plan:
-    search = pytest.importorskip("services.planner.search", reason="the planner (search.py) is not there yet")
+    import services.planner.search as search
+
     domain, problem = model(name)
     result = search.plan(domain, problem, strategy="random", seed=seed, timeout=10)
     assert result.plan is not None, result.reason
