@@ -21,6 +21,8 @@ How it treats Zenoh (see /work/shared/reference/zenoh.md):
   subscription carries on. An exception in a callback is logged, and the subscription carries on.
 - While a callback runs, logs carry the message's ``message_id``, ``intent_id``, ``traceparent`` and ``key``.
 - Queries gather every reply (no consolidation), each decoded, or an :class:`~shared.messages.Error` in its place.
+- ``subscribe_raw`` / ``publish_raw`` carry payload and attachment bytes untouched, for the recorder,
+  ``sar trace`` and ``sar replay``, which must see and put back malformed payloads too.
 """
 
 from __future__ import annotations
@@ -79,6 +81,14 @@ class Received:
     source: str = ""
     sent_ns: int = 0
     received_ns: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class RawSample:
+    """A sample's bytes as they came, undecoded: what a recorder keeps and a replay puts back."""
+
+    payload: bytes
+    attachment: bytes | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -229,6 +239,13 @@ class Bus:
         except zenoh.ZError as err:
             raise BusError(f"cannot publish on {key!r}: {err}") from None
 
+    def publish_raw(self, key: str, sample: RawSample) -> None:
+        """Put ``sample``'s payload and attachment on ``key`` byte for byte (a replay): no encoding, no new trace."""
+        try:
+            self._publisher(key).put(sample.payload, attachment=sample.attachment)
+        except zenoh.ZError as err:
+            raise BusError(f"cannot publish on {key!r}: {err}") from None
+
     def _publisher(self, key: str) -> zenoh.Publisher:
         publisher = self._publishers.get(key)
         if publisher is None:
@@ -275,6 +292,21 @@ class Bus:
                 return
             with _context(msg, received):
                 on_message(msg, received)
+
+        return self._subscription(key, deliver, lambda offer: self._session.declare_subscriber(key, offer))
+
+    def subscribe_raw(self, key: str, on_sample: Callable[[RawSample, Received], object]) -> Subscription:
+        """Call ``on_sample(sample, received)`` with the bytes of whatever is put on ``key``, undecoded,
+        so a payload that is no valid message reaches it too (recorders, traces)."""
+
+        def deliver(sample: zenoh.Sample, received_ns: int) -> None:
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            attachment = sample.attachment
+            received = _received(str(sample.key_expr), attachment, received_ns)
+            raw = RawSample(sample.payload.to_bytes(), None if attachment is None else attachment.to_bytes())
+            with _context(None, received):
+                on_sample(raw, received)
 
         return self._subscription(key, deliver, lambda offer: self._session.declare_subscriber(key, offer))
 

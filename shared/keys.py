@@ -11,8 +11,10 @@ All keys live under one namespace, ``sar/<ns>/`` (a deployment, e.g. one study r
 | `sar/<ns>/robot/<robot>/cancel` | put | `Cancel` | anyone → bridge |
 | `sar/<ns>/outcome` | put | `Outcome` | planner → anyone |
 | `sar/<ns>/planner/plan` | queryable | `Intent` → `Outcome`, `ActionScript`s | anyone → planner |
-| `sar/<ns>/state` | queryable | nothing → `StateUpdate` (the whole state) | anyone → planner |
+| `sar/<ns>/state` | queryable | nothing → a `StateUpdate` per source (the whole state) | anyone → planner |
+| `sar/<ns>/planner/reload` | queryable | `Models` → `Models` (now served) or `Error` | anyone → planner |
 | `sar/<ns>/robot/<robot>/capabilities` | queryable | nothing → `Capabilities` | anyone → bridge |
+| `sar/<ns>/error/<service>` | put | `Error` | any service → anyone |
 | `sar/<ns>/alive/<service>/<instance>` | liveliness token | (presence) | every service |
 
 A name chunk (namespace, source, robot, service, instance) is 1-64 characters: letters, digits, ``_``, ``-``
@@ -115,8 +117,16 @@ class Keys:
         """The planner's queryable for the current state."""
         return f"{self.root}/state"
 
+    def reload(self) -> str:
+        """The planner's queryable to load its HDDL models again: Models in, Models or an Error out."""
+        return f"{self.root}/planner/reload"
+
     def capabilities(self, robot: str) -> str:
         return self._robot(robot, "capabilities")
+
+    def error(self, service: str) -> str:
+        """Where ``service`` reports what went wrong (``Error`` messages); :data:`ANY` to watch every one."""
+        return f"{self.root}/error/{check_name(service, 'service', wildcard=True)}"
 
     def alive(self, service: str, instance: str) -> str:
         """A liveliness token key; pass :data:`ANY` to watch every service or instance."""
@@ -146,12 +156,14 @@ _SHAPES: Final = {
     ("outcome",): "outcome",
     ("state",): "state-query",
     ("planner", "plan"): "plan",
+    ("planner", "reload"): "reload",
     ("state", None): "state",
     ("robot", None, "script"): "script",
     ("robot", None, "event"): "event",
     ("robot", None, "cancel"): "cancel",
     ("robot", None, "capabilities"): "capabilities",
     ("alive", None, None): "alive",
+    ("error", None): "error",
 }
 
 
@@ -167,6 +179,8 @@ def _route(namespace: str, chunks: list[str]) -> Route | None:
 def _named(namespace: str, kind: str, chunks: list[str]) -> Route:
     if kind == "state":
         return Route(namespace, kind, source=chunks[1])
+    if kind == "error":
+        return Route(namespace, kind, service=chunks[1])
     if kind == "alive":
         return Route(namespace, kind, service=chunks[1], instance=chunks[2])
     if chunks[0] == "robot":

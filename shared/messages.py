@@ -247,9 +247,27 @@ class Error(Message, kw_only=True):
     about: str = ""
 
 
+# ---- models ----------------------------------------------------------------------------------------
+class Models(Message, kw_only=True):
+    """The HDDL domain files a planner serves. As a reload request: the ``files`` to serve instead (none:
+    the same files, read again); as the reply: the files now served and the ``intents`` they plan."""
+
+    files: tuple[str, ...] = ()
+    intents: tuple[IntentName, ...] = ()
+
+
 Event = ActionEvent | ScriptEvent
 AnyMessage = (
-    StateUpdate | Intent | ActionScript | ActionEvent | ScriptEvent | Cancel | Capabilities | Outcome | Error
+    StateUpdate
+    | Intent
+    | ActionScript
+    | ActionEvent
+    | ScriptEvent
+    | Cancel
+    | Capabilities
+    | Outcome
+    | Error
+    | Models
 )
 MESSAGE_TYPES: Final = typing.get_args(AnyMessage)
 

@@ -23,6 +23,7 @@ from shared.messages import (
     Event,
     Intent,
     MessageError,
+    Models,
     Origin,
     Outcome,
     ScriptEvent,
@@ -137,6 +138,7 @@ SAMPLES = [
         status="rejected",
         reason="unknown robot pepper",
     ),
+    Models(origin=ORIGIN, files=("hddl/social.hddl",), intents=("instruct", "greet")),
     Error(origin=ORIGIN, error="malformed", message="bad Intent at $.priority", key="sar/lab/intent"),
 ]
 
@@ -188,7 +190,7 @@ def test_the_intent_id_flows_into_scripts_and_events() -> None:
     assert all(
         intent_id_of(m) == INTENT.id
         for m in SAMPLES
-        if not isinstance(m, StateUpdate | Intent | Cancel | Capabilities | Error)
+        if not isinstance(m, StateUpdate | Intent | Cancel | Capabilities | Error | Models)
     )
     assert intent_id_of(SAMPLES[0]) is None
 

@@ -408,8 +408,9 @@ def test_depth_bound_is_reported_as_bound():
 
 
 def test_timeout_is_reported_as_timeout():
-    dishes = " ".join(f"d{i}" for i in range(10))
-    tasks = " ".join("(serve)" for _ in range(10))
+    # An unreachable goal over 20 interchangeable dishes: far more search than 0.2 s allows.
+    dishes = " ".join(f"d{i}" for i in range(20))
+    tasks = " ".join("(serve)" for _ in range(20))
     d, p = model(
         MENU, problem(f"{dishes} - dish", f":ordered-subtasks (and {tasks})", goal="(served nothing)")
     )
@@ -510,3 +511,86 @@ def test_ipc2020_sample_problems(track: str, name: str, dom: str, prob: str) -> 
     r = plan(d, p, timeout=10)
     assert r.status is Status.SOLVED, r.reason
     assert r.plan is not None and verify(d, p, r.plan) == []
+
+
+# --- binding late, pulling conditions up ------------------------------------------------------------
+
+LATE = """
+(define (domain d) (:requirements :typing :hierarchy :negative-preconditions :method-preconditions)
+  (:types cup place)
+  (:predicates (at ?c - cup ?p - place) (clean ?c - cup) (filled ?c - cup) (moved))
+  (:task serve :parameters ())
+  (:task fill :parameters (?c - cup))
+  (:task prepare :parameters ())
+  (:method serve-one :parameters (?c - cup ?p - place) :task (serve)
+    :ordered-subtasks (and (prepare) (fill ?c) (bring ?c ?p)))
+  (:method prepare :parameters () :task (prepare) :ordered-subtasks (and (tidy)))
+  (:method fill-clean :parameters (?c - cup) :task (fill ?c) :precondition (clean ?c)
+    :ordered-subtasks (and (pour ?c)))
+  (:action tidy :parameters () :effect (moved))
+  (:action pour :parameters (?c - cup) :precondition (clean ?c) :effect (filled ?c))
+  (:action bring :parameters (?c - cup ?p - place) :precondition (and (filled ?c) (at ?c ?p))))
+"""
+
+
+def test_parameters_first_used_by_a_later_subtask_are_bound_there():
+    # ?c and ?p are bound when `fill` comes up, by fill's start condition (clean ?c), after `prepare`.
+    cups = " ".join(f"c{i}" for i in range(30))
+    init = "(clean c29) (at c29 shelf)"
+    r = solve(LATE, problem(f"{cups} - cup shelf - place", ":ordered-subtasks (and (serve))", init))
+    assert actions(r) == ["tidy", "pour c29", "bring c29 shelf"]
+    assert r.plan is not None
+    assert r.plan.decompositions[0].bindings == {"?c": "c29", "?p": "shelf"}
+    assert r.expansions < 10, "the clean cup is found by its start condition, not by trying every cup"
+
+
+def test_network_variables_are_bound_late_too():
+    cups = " ".join(f"c{i}" for i in range(30))
+    htn = ":parameters (?c - cup) :ordered-subtasks (and (prepare) (fill ?c))"
+    r = solve(LATE, problem(f"{cups} - cup shelf - place", htn, "(clean c17)"))
+    assert actions(r) == ["tidy", "pour c17"]
+    assert r.plan is not None and r.plan.root == (2, 3)
+
+
+def test_timeout_holds_inside_one_exploding_enumeration():
+    # Six parameters over ten objects tested by a disjunction nothing can join on: 10**6 bindings are
+    # tried inside one method's binding generator, and none works.
+    objects = " ".join(f"o{i}" for i in range(10))
+    domain = """
+    (define (domain d) (:requirements :typing :hierarchy :disjunctive-preconditions)
+      (:types thing) (:predicates (never ?a ?b ?c ?d ?e ?f - thing))
+      (:task t :parameters ())
+      (:method m :parameters (?a ?b ?c ?d ?e ?f - thing) :task (t)
+        :precondition (or (never ?a ?b ?c ?d ?e ?f) (never ?f ?e ?d ?c ?b ?a))
+        :ordered-subtasks (and (go ?a ?b ?c ?d ?e ?f)))
+      (:action go :parameters (?a ?b ?c ?d ?e ?f - thing)))
+    """
+    d, p = model(domain, problem(f"{objects} - thing", ":ordered-subtasks (and (t))"))
+    r = plan(d, p, timeout=0.3)
+    assert r.status is Status.TIMEOUT
+    assert r.seconds < 2.0
+
+
+def test_conditions_of_deeper_actions_prune_bindings_early():
+    # `fill` needs a clean cup two levels down (fill -> fill-clean -> pour); with 30 cups and only
+    # the last one clean, the search must not decompose `fill` thirty times.
+    cups = " ".join(f"c{i}" for i in range(30))
+    r = solve(
+        LATE,
+        problem(
+            f"{cups} - cup shelf - place", ":ordered-subtasks (and (serve))", "(clean c29) (at c29 shelf)"
+        ),
+    )
+    assert r.status is Status.SOLVED and r.expansions < 10
+
+
+def test_a_failed_search_node_is_not_searched_again():
+    # 12 interchangeable dishes and an unreachable goal: 12! orders, but only 2**12 distinct states
+    # before each remaining (serve); every (state, remaining tasks) node fails once and is cut after.
+    dishes = " ".join(f"d{i}" for i in range(12))
+    tasks = " ".join("(serve)" for _ in range(12))
+    d, p = model(MENU, problem(f"{dishes} - dish", f":ordered-subtasks (and {tasks})", goal="(served nothing)"))
+    r = plan(d, p, timeout=20)
+    assert r.status is Status.NO_PLAN
+    assert "repeats of failed search nodes" in r.reason
+    assert r.seconds < 10

@@ -1,45 +1,262 @@
-"""`sar up`: run the main job. For now: plan the example tangram problem, verify the plan, print it.
+"""`sar up`: the whole stack on this machine: a Zenoh router in this process and every service as its own
+process, a client of that router, with simulated robots and a simulated tangram session; the behaviour
+trace live on stdout, what happens to the processes on stderr.
 
-(The stack issue turns this into starting every service over Zenoh.)
+Services start in waves, each once the one before has announced itself on the bus (its liveliness
+token), so nothing is published before its consumers listen: the observers (recorder, trace), then the
+planner and the robots, then the decider, then perception. They stop in the reverse order, observers
+last, so the trace and the recording see the end. Ctrl-C, SIGTERM or the end of ``--duration`` stop the
+stack; ``sar/supervisor.py`` has the restart policy (a dead service is restarted with backoff; one in a
+crash loop stops the stack with exit 1).
+
+Each service gets the same ``SAR_*`` environment as under ``compose.yaml`` (tests/test_compose.py holds
+the two to one contract): ``BusConfig.env()`` of a client of the router, and its name as ``SAR_INSTANCE``.
+Logs go to ``<out>/logs/<service>.log``, the recording to ``<out>``.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+from datetime import UTC, datetime
 from pathlib import Path
+from typing import Final
 
-from sar.cli import BAD_INPUT, NO_PLAN, OK
-from sar.commands._common import load_planning_input, report
-from services.planner.io.plan_format import write_ipc
-from services.planner.plan import Status
-from services.planner.search import plan
-from services.planner.verify import verify
+from sar.cli import BAD_INPUT, OK
+from sar.supervisor import CLEAN_EXITS, Spec, Supervisor, describe
+from shared import logs
+from shared.bus import Bus, BusError, Presence, Stop, catch_stop, open_router
+from shared.config import BusConfig, ConfigError
+from shared.keys import KeyExprError, check_name
 
-MODELS = Path(__file__).resolve().parents[2] / "hddl"
-EXAMPLE = MODELS / "problems" / "instruct-spin.hddl"
+ROOT: Final = Path(__file__).resolve().parents[2]
+ROBOTS: Final = ("misty", "nao")  # simulated until the robot bridges land
+DEFAULT_PORT: Final = 7447  # Zenoh's own, so `sar trace` in another terminal finds the stack unasked
+START_TIMEOUT: Final = 20.0  # per wave; five Python services importing at once take a while on 2 cores
+TICK: Final = 0.1
+FAILED: Final = 1  # the stack did not stay up (a crash loop), or a service had to be killed to stop
+
+
+@dataclass(frozen=True, slots=True)
+class Service:
+    """A service of the stack: ``python -m module *args``, named ``name`` (its instance and log file)."""
+
+    name: str
+    module: str
+    args: tuple[str, ...] = ()
+    wave: int = 0  # started once every earlier wave is up; stopped in the reverse order
+    announces: bool = True  # declares alive/<service>/<name> on the bus once it serves
+    observer: bool = False  # watches the bus: started first, stopped last
+    trace: bool = False  # its stdout is this command's stdout
+
+
+def services(seed: int, out: Path) -> list[Service]:
+    """The stack ``sar up`` runs (and ``compose.yaml`` runs the same way)."""
+    return [
+        Service("recorder", "services.recorder", ("--out", str(out)), wave=0, observer=True),
+        Service("trace", "sar.cli", ("trace",), wave=0, announces=False, observer=True, trace=True),
+        Service("planner", "services.planner", wave=1),
+        *(Service(r, "services.simrobot", ("--robot", r), wave=1) for r in ROBOTS),
+        Service("decider", "services.decider", wave=2),
+        Service("perception", "services.perception", ("--seed", str(seed), "--repeat"), wave=3),
+    ]
+
+
+def child_env(config: BusConfig, service: Service, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment of a service: ``base`` (default: ours) without its ``SAR_*``, then the bus config."""
+    base = os.environ if base is None else base
+    env = {k: v for k, v in base.items() if not k.startswith("SAR_")}
+    # The checkout first on the path, so `python -m` finds the services without an install too.
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    env["PYTHONUNBUFFERED"] = "1"  # the live trace, and logs up to the moment a service dies
+    return {**env, **config.env(), "SAR_INSTANCE": service.name}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("up", help="run the main job (for now: plan and verify the example tangram problem)")
-    p.add_argument("--problem", default=str(EXAMPLE), help="the problem to plan (default: %(default)s)")
+    p = sub.add_parser("up", help="run the whole stack here: router, services, simulated robots, live trace")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds once everything is up")
+    p.add_argument("--no-trace", action="store_true", help="do not show the trace")
+    p.add_argument(
+        "--namespace", type=_name, default="default", help="the <ns> of sar/<ns>/** (default: %(default)s)"
+    )
+    p.add_argument(
+        "--port",
+        type=int,
+        default=DEFAULT_PORT,
+        help="the router's TCP port; 0 for any free one (default: %(default)s)",
+    )
+    p.add_argument("--seed", type=int, default=1, help="the simulated session's seed (default: %(default)s)")
+    p.add_argument("--out", type=Path, help="where logs and the recording go (default: recordings/<time>/)")
+    p.add_argument(
+        "--grace", type=float, default=5.0, metavar="S", help="SIGTERM to SIGKILL (default: %(default)s)"
+    )
     p.set_defaults(func=run)
 
 
+def _name(text: str) -> str:
+    try:
+        return check_name(text, "namespace")
+    except KeyExprError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def run(args: argparse.Namespace) -> int:
-    domains = [str(MODELS / "social.hddl"), str(MODELS / "tangram.hddl")]
-    loaded = load_planning_input(domains, args.problem)
-    if loaded is None:
-        return BAD_INPUT
-    domain, problem = loaded
-    print(f"planning {problem.name} with {', '.join(Path(d).name for d in domains)}")
-    result = plan(domain, problem)
-    if result.status is not Status.SOLVED or result.plan is None:
-        print(f"{result.status.value}: {result.reason}")
-        return NO_PLAN
-    print(write_ipc(result.plan), end="")
-    problems = verify(domain, problem, result.plan)
-    if problems:
-        report(problems)
-        return NO_PLAN
-    print(f"plan valid: {len(result.plan.steps)} actions, found in {result.seconds * 1000:.2f} ms")
-    return OK
+    out = (args.out or Path("recordings") / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")).resolve()
+    stack = [s for s in services(args.seed, out) if not (s.trace and args.no_trace)]
+    stack = [s for s in stack if _installed(s)]
+    logs.configure("up", "up", "warning")  # the bus's own warnings only; the stack's story is on stderr
+    with catch_stop() as stop:  # caught before anything starts, so an early Ctrl-C still stops cleanly
+        try:
+            router = open_router([f"tcp/127.0.0.1:{args.port}"])
+        except BusError as err:
+            say(f"cannot start: {err}" + (" (try --port 0 for any free port)" if args.port else ""))
+            return BAD_INPUT
+        with router:
+            say(
+                f"router on {', '.join(router.endpoints)}, namespace {args.namespace}; logs in {out / 'logs'}"
+            )
+            try:
+                config = _client_config(router.client_config(args.namespace, instance="up"))
+            except ConfigError as err:
+                say(f"cannot start: {err}")
+                return BAD_INPUT
+            return _run_stack(stack, config, out, args, stop)
+
+
+def _client_config(config: BusConfig) -> BusConfig:
+    """A client of our router, at the log level asked for in ``SAR_LOG_LEVEL`` (the only one we read)."""
+    level = os.environ.get("SAR_LOG_LEVEL", "").strip().lower()
+    return replace(config, log_level=level) if level else config
+
+
+def _run_stack(
+    stack: list[Service], config: BusConfig, out: Path, args: argparse.Namespace, stop: Stop
+) -> int:
+    specs = [_spec(s, config, out) for s in stack]
+    supervisor = Supervisor(specs, report=say, grace=args.grace)
+    with Bus("up", config) as bus:
+        alive = _watch(bus)
+        try:
+            if _start_waves(stack, supervisor, alive, stop):
+                say(
+                    "stack up"
+                    + (f" for {args.duration:g} s" if args.duration is not None else "; Ctrl-C stops it")
+                )
+                _supervise(supervisor, stop, args.duration)
+        finally:
+            codes = _stop_waves(stack, supervisor)
+    say("stopped: " + ", ".join(f"{name} {describe(code)}" for name, code in codes.items()))
+    if supervisor.failed is not None:
+        return FAILED
+    return OK if all(code in CLEAN_EXITS for code in codes.values()) else FAILED
+
+
+def _spec(service: Service, config: BusConfig, out: Path) -> Spec:
+    log = out / "logs" / f"{service.name}.log"
+    return Spec(
+        name=service.name,
+        argv=(sys.executable, "-m", service.module, *service.args),
+        env=child_env(config, service),
+        stdout=None if service.trace else log,
+        stderr=log,
+    )
+
+
+class _Alive:
+    """The instances present on the bus, as the presence watch reports them."""
+
+    def __init__(self) -> None:
+        self.instances: set[str] = set()
+        self.changed = threading.Event()
+
+
+def _watch(bus: Bus) -> _Alive:
+    alive = _Alive()
+
+    def on_change(presence: Presence) -> None:
+        if presence.alive and presence.instance not in alive.instances:
+            alive.instances.add(presence.instance)
+            say(f"{presence.instance} is up ({presence.service})")
+        elif not presence.alive and presence.instance in alive.instances:
+            alive.instances.discard(presence.instance)
+            say(f"{presence.instance} left the bus")
+        alive.changed.set()
+
+    bus.watch(on_change)
+    return alive
+
+
+def _start_waves(stack: list[Service], supervisor: Supervisor, alive: _Alive, stop: Stop) -> bool:
+    """Start each wave once the one before is up; False when a stop came first."""
+    for wave in sorted({s.wave for s in stack}):
+        members = [s for s in stack if s.wave == wave]
+        supervisor.start([s.name for s in members])
+        awaited = {s.name for s in members if s.announces}
+        if not _wait(lambda awaited=awaited: awaited <= alive.instances, supervisor, stop, START_TIMEOUT):
+            if stop.signal is not None or supervisor.failed is not None:
+                return False
+            missing = ", ".join(sorted(awaited - alive.instances))
+            say(f"{missing} not up after {START_TIMEOUT:.0f} s; starting the rest anyway")
+    return True
+
+
+def _supervise(supervisor: Supervisor, stop: Stop, duration: float | None) -> None:
+    """Watch the children until a signal, the end of ``duration``, or a child given up on."""
+    deadline = None if duration is None else time.monotonic() + duration
+    _wait(lambda: deadline is not None and time.monotonic() >= deadline, supervisor, stop, None)
+    if stop.signal is not None:
+        say(f"{stop.signal.name}: stopping")
+    elif supervisor.failed is None:
+        say("duration reached: stopping")
+
+
+def _wait(done: Callable[[], bool], supervisor: Supervisor, stop: Stop, timeout: float | None) -> bool:
+    """Poll the children until ``done()``; False on a signal, a child given up on, or the timeout."""
+    deadline = None if timeout is None else time.monotonic() + timeout
+    while not done():
+        if stop.signal is not None or not supervisor.poll():
+            return False
+        if deadline is not None and time.monotonic() >= deadline:
+            return False
+        time.sleep(TICK)
+    return True
+
+
+def _stop_waves(stack: list[Service], supervisor: Supervisor) -> dict[str, int]:
+    """Stop the producers first and the observers last, so the trace and the recording see the end."""
+    order = sorted({(s.observer, -s.wave) for s in stack})
+    codes: dict[str, int] = {}
+    for observer, wave in order:
+        codes |= supervisor.stop([s.name for s in stack if (s.observer, -s.wave) == (observer, wave)])
+    return codes
+
+
+def _installed(service: Service) -> bool:
+    """Whether the service's code is here; a missing one is said and left out (the stack runs the rest)."""
+    module = "sar.commands.trace" if service.trace else service.module
+    found = _runnable(module)
+    if not found:
+        say(f"{service.name}: {module} is not installed here; running without it")
+    return found
+
+
+def _runnable(module: str) -> bool:
+    """Whether ``python -m module`` can run: the module exists, and a package has its ``__main__``."""
+    try:
+        spec = importlib.util.find_spec(module)
+        if spec is not None and spec.submodule_search_locations is not None:
+            spec = importlib.util.find_spec(f"{module}.__main__")
+    except ModuleNotFoundError:
+        return False
+    return spec is not None
+
+
+def say(text: str) -> None:
+    """One line about the stack, on stderr (stdout is the trace's)."""
+    print(f"sar up: {text}", file=sys.stderr, flush=True)

@@ -14,6 +14,8 @@ restored it, so its candidates are still right but the dict it was iterating may
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -162,6 +164,9 @@ class CodeGen:
 
     def __post_init__(self) -> None:
         self.ns["EMPTY"] = {}
+        self.ns["_clock"] = time.perf_counter
+        self.ns["DEADLINE"] = [math.inf]  # set by each search
+        self.ns["SearchTimeout"] = SearchTimeout
 
     # -- names for runtime values --
     def fresh(self, prefix: str) -> str:
@@ -381,6 +386,8 @@ class CodeGen:
     def _enumerate(self, body: _Body, var: str, env: Env, match: Match) -> None:
         name = self._bind(var, env)
         body.open_loop(f"for {name} in {self.objects(match.types.get(var, ROOT))}:")
+        # Enumerations are where a join can blow up: honour the search's deadline inside them too.
+        body.put("if _clock() > DEADLINE[0]: raise SearchTimeout")
 
     def _prefer(self, body: _Body, atom: Atom, missing: list[str], env: Env, match: Match) -> None:
         """Bind ``missing`` to values that make ``atom`` true first, then to every other value of their types."""
@@ -506,35 +513,52 @@ class CodeGen:
         self.define("\n".join(body.lines))
         return name
 
-    def alternatives(
-        self,
-        label: str,
-        sections: Sequence[tuple[str, Sequence[str], Sequence[Param], list[Lit], Sequence[Atom]]],
-    ) -> str:
-        """One generator ``f(args)`` yielding ``(method, bindings)`` for every method in turn: each
-        section is ``(name of the method value, task inputs, params, conjuncts, preferences)``. Each
+    def alternatives(self, label: str, sections: Sequence[Section]) -> str:
+        """One generator ``f(args)`` yielding ``(method, bindings)`` for every method in turn. Each
         method's join runs inside a one-pass loop, so failing its top-level checks (``continue``)
-        moves on to the next method."""
+        moves on to the next method. Late parameters come out as ``None`` (bound later by a binder)."""
         name = self.fresh(f"_alts_{_ident(label)}_")
         lines = [f"def {name}(a):"]
         self.ns["ONCE"] = (None,)
-        for ref, inputs, params, lits, soft in sections:
+        for sec in sections:
             body = _Body(lines)
             body.open_loop("for _ in ONCE:")
             env: Env = {}
-            types = {p.name: p.type for p in params}
-            self._unify_inputs(body, inputs, env, types)
-            want = [p.name for p in params]
+            types = {p.name: p.type for p in sec.params}
+            self._unify_inputs(body, sec.inputs, env, types)
+            want = [p.name for p in sec.params if p.name not in sec.late]
 
-            def emit(b: _Body, e: Env, ref: str = ref, want: list[str] = want) -> None:
-                values = ", ".join(e[v] for v in want) + ("," if len(want) == 1 else "")
-                b.put(f"yield ({ref}, ({values}))")
+            def emit(b: _Body, e: Env, sec: Section = sec) -> None:
+                b.put(f"yield ({sec.ref}, {_values(sec.params, e)})")
 
-            self.join(body, lits, env, Match(types, emit, True, want, soft))
+            self.join(body, sec.lits, env, Match(types, emit, True, want, sec.soft))
         if len(lines) == 1:
             lines.append("    return")
             lines.append("    yield")
         self.define("\n".join(lines))
+        return name
+
+    def binder(
+        self, label: str, params: Sequence[Param], new: Sequence[str], lits: list[Lit], soft: Sequence[Atom]
+    ) -> str:
+        """A generator ``f(b)`` that fills the ``new`` slots (``None`` in ``b``) of a method's bindings
+        ``b`` in every way ``lits`` hold now, yielding the completed tuples."""
+        name = self.fresh(f"_late_{_ident(label)}_")
+        body = _Body([f"def {name}(b):"])
+        slots = [self.fresh("_b") for _ in params]
+        body.put("(" + ", ".join(slots) + ",) = b")
+        env: Env = {p.name: slot for p, slot in zip(params, slots, strict=True)}
+        for v in new:
+            del env[v]
+        types = {p.name: p.type for p in params}
+
+        def emit(b: _Body, e: Env) -> None:
+            b.put(
+                f"yield {_values(params, {**dict(zip((p.name for p in params), slots, strict=True)), **e})}"
+            )
+
+        self.join(body, lits, env, Match(types, emit, True, list(new), soft))
+        self.define("\n".join(body.lines))
         return name
 
     def _unify_inputs(self, body: _Body, inputs: Sequence[str], env: Env, types: dict[str, str]) -> None:
@@ -598,6 +622,28 @@ class CodeGen:
         body.lines.append("    return False")
         self.define("\n".join(body.lines))
         return name
+
+
+@dataclass(frozen=True)
+class Section:
+    """One method in a task's alternatives generator."""
+
+    ref: str  # the name of the method value in the generated code
+    inputs: Sequence[str]  # the method's task arguments (terms over its parameters)
+    params: Sequence[Param]
+    lits: list[Lit]
+    soft: Sequence[Atom]
+    late: frozenset[str] = frozenset()  # parameters left unbound here (``None``), bound by a binder later
+
+
+class SearchTimeout(Exception):
+    """Raised from inside generated enumeration loops once the search's deadline has passed."""
+
+
+def _values(params: Sequence[Param], env: Env) -> str:
+    """A tuple expression of every parameter's value in order (``None`` for the unbound)."""
+    items = [env.get(p.name, "None") for p in params]
+    return "(" + ", ".join(items) + ("," if len(items) == 1 else "") + ")"
 
 
 def _ident(label: str) -> str:

@@ -34,7 +34,9 @@ def build_plan(steps: Sequence[Any], decs: Sequence[DecRecord], root: Sequence[i
     """The plan of a search branch: ``steps`` are applied action items, ``decs`` decomposition records."""
     ids = {item[3]: i for i, item in enumerate(steps)}
     out_steps = tuple([Step(i, item[1].name, item[2]) for i, item in enumerate(steps)])
-    by_uid = {d[0][3]: d for d in decs}
+    # Late-binding records ``(None, first child uid, bindings)`` complete a decomposition's bindings.
+    late = {d[1]: d[2] for d in decs if d[0] is None}
+    by_uid = {d[0][3]: d for d in decs if d[0] is not None}
     order: list[DecRecord] = []
     next_id = len(out_steps)
     todo = list(reversed(root))
@@ -48,13 +50,13 @@ def build_plan(steps: Sequence[Any], decs: Sequence[DecRecord], root: Sequence[i
         order.append(record)
         first = record[3]
         todo.extend(range(first + record[1].size - 1, first - 1, -1))
-    return Plan(
-        tuple(out_steps), tuple([ids[u] for u in root]), tuple([_decomposition(d, ids) for d in order])
-    )
+    decompositions = tuple([_decomposition(d, ids, late) for d in order])
+    return Plan(out_steps, tuple([ids[u] for u in root]), decompositions)
 
 
-def _decomposition(record: DecRecord, ids: dict[int, int]) -> Decomposition:
+def _decomposition(record: DecRecord, ids: dict[int, int], late: dict[int, tuple[str, ...]]) -> Decomposition:
     item, method, bindings, first, facts = record
+    bindings = late.get(first, bindings)
     if facts is None:
         facts = _facts(method.facts, bindings)
     children = tuple([ids[u] for u in range(first, first + method.size)])

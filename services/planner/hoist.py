@@ -68,24 +68,26 @@ class Hoister:
         self._fixpoint()
 
     # -- public --
-    def conditions(self, m: Method) -> tuple[list[Lit], list[Atom]]:
-        """(literals the method can check at once, positive atoms to prefer when binding)."""
+    def conditions(self, m: Method, start: int = 0) -> tuple[list[Lit], list[Atom]]:
+        """(literals that can be checked at once, positive atoms to prefer when binding) when the
+        search is about to run the method's subtasks from position ``start`` of its order on."""
         order = m.network.linear() if self.total_order else None
         hard: list[Lit] = []
         soft: list[Atom] = []
-        leading = order is not None
         added: set[str] = set()
         deleted: set[str] = set()
         fresh = itertools.count()
-        for sub in order if order is not None else m.network.subtasks:
+        for k, sub in enumerate(order if order is not None else m.network.subtasks):
+            leading = order is not None and k >= start
             for lit in self._demands(sub, fresh):
                 if self._implied(lit, leading, added, deleted):
                     hard.append(lit)
-                elif lit.kind == "pos":
+                elif lit.kind == "pos" and k >= start:
                     soft.append(lit.formula)  # type: ignore[arg-type]
-            adds, dels = self._effects(sub)
-            added |= adds
-            deleted |= dels
+            if k >= start:
+                adds, dels = self._effects(sub)
+                added |= adds
+                deleted |= dels
         return hard, soft
 
     # -- the start-condition fixpoint --

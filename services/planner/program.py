@@ -11,10 +11,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from services.planner.compile import CodeGen, Lit, conjuncts
+from services.planner.compile import CodeGen, Lit, Section, conjuncts, free_vars
 from services.planner.errors import Diagnostic, HddlError
 from services.planner.hoist import Hoister
 from services.planner.model import (
+    TRUE,
     Action,
     AndEffect,
     Atom,
@@ -25,6 +26,7 @@ from services.planner.model import (
     Method,
     Param,
     Subtask,
+    TaskNetwork,
     is_var,
 )
 from services.planner.state import State
@@ -33,6 +35,7 @@ from services.planner.universe import Universe
 PRIMITIVE = 0
 COMPOUND = 1
 SEQUENCE = 2  # an agenda item holding a partial-order network whose tasks run one after another
+BIND = 4  # an agenda item binding a method's late parameters: (BIND, LateStep, bindings, uid, ctx)
 
 
 class CAction:
@@ -91,6 +94,18 @@ class CMethod:
         self.facts: tuple[tuple[str, tuple[int | tuple[str], ...]], ...] = ()
 
 
+class LateStep:
+    """Where a total-order method binds more of its parameters, right before the subtask that first
+    uses them: ``binder(b)`` yields the completed bindings, ``expand(b, rest, uid, ctx)`` pushes the
+    subtasks that follow."""
+
+    __slots__ = ("binder", "expand")
+
+    def __init__(self) -> None:
+        self.binder: Any = None
+        self.expand: Any = None
+
+
 class CTask:
     """A compound task and its methods, in file order."""
 
@@ -118,6 +133,7 @@ class Program:
         for m in domain.methods:
             self.tasks.setdefault(m.task, CTask(m.task))
         self.hoister = Hoister(domain, total_order)
+        self._late: list[tuple[LateStep, str, str]] = []
         self._declare_relations()
         for a in self.actions.values():
             a.apply = self.gen.applier(a.action)  # a generated function's name until _bind_all
@@ -134,11 +150,15 @@ class Program:
             self.state.relation(p.name)
 
     def _bind_all(self) -> None:
-        """Replace the generated functions' names by the functions, now that they are all built."""
+        self._resolve(list(self.tasks.values()))
+
+    def _resolve(self, tasks: list[CTask]) -> None:
+        """Build what was generated and replace the generated functions' names by the functions."""
         ns = self.gen.build()
         for a in self.actions.values():
-            a.apply = ns[a.apply]
-        for t in self.tasks.values():
+            if isinstance(a.apply, str):
+                a.apply = ns[a.apply]
+        for t in tasks:
             t.alternatives = ns[t.alternatives]
             for m in t.methods:
                 m.match = None
@@ -148,6 +168,24 @@ class Program:
                 elif self.total_order:
                     m.expand = _sequence_expander(m)
                 m.check = ns[m.check] if m.check is not None else None
+        for step, binder, expand in self._late:
+            step.binder = ns[binder]
+            step.expand = ns[expand]
+        self._late.clear()
+
+    def top_task(self, network: TaskNetwork, params: Sequence[Param]) -> CTask:
+        """An initial network with variables as the one method of a synthetic task, so its variables
+        are bound like a method's (late: by the subtask that first uses them). Its subtasks get the
+        child uids 0..n-1, the root ids of the plan; its own record never reaches the plan."""
+        declared = {p.name for p in params}
+        extra = sorted({a for s in network.subtasks for a in s.args if is_var(a)} - declared)
+        method = Method("__htn__", (*params, *(Param(v) for v in extra)), "__htn__", (), TRUE, network)
+        cm = self._method(method, -1)
+        task = CTask("__htn__")
+        task.methods = [cm]
+        task.alternatives = self.gen.alternatives("__htn__", [cm.match])
+        self._resolve([task])
+        return task
 
     def ref(self, sub: Subtask) -> tuple[int, CAction | CTask]:
         """What a subtask names: an action or a compound task (an unknown name is an error)."""
@@ -167,11 +205,15 @@ class Program:
         if len(m.task_args) != len(_task_params(self.domain, m.task, m.task_args)):
             raise HddlError(Diagnostic(f"method '{m.name}' has the wrong number of task arguments", m.pos))
         order = m.network.linear() if self.total_order else None
+        groups = _late_groups(m, order) if order is not None else []
+        late = frozenset(v for _, names in groups for v in names)
         hard, soft = self.hoister.conditions(m)
         lits = conjuncts(m.precondition) + conjuncts(m.network.constraints)
         cm.complex = any(lit.kind == "test" for lit in conjuncts(m.precondition))
         ref = self.gen.value(("REF", id(cm)), "M", lambda: cm)
-        cm.match = (ref, m.task_args, m.params, _dedupe(lits + hard), soft)  # compiled per task, below
+        first = [lit for lit in _dedupe(lits + hard) if not lit.vars & late]
+        first_soft = [a for a in soft if not free_vars(a) & late]
+        cm.match = Section(ref, m.task_args, m.params, first, first_soft, late)  # compiled per task, below
         if not self.total_order and lits:
             cm.check = self.gen.checker(m.name, m.params, lits)
         refs = [self.ref(s) for s in m.network.subtasks]
@@ -179,7 +221,7 @@ class Program:
         cm.facts = _fact_templates(m)
         cm.subtasks = self._subtasks_fn(m, refs)
         if order is not None:
-            cm.expand = self._expand_fn(m, refs, order)
+            cm.expand = self._segments(m, refs, order, groups, lits)
         ids = {s.id: i for i, s in enumerate(m.network.subtasks)}
         preds = m.network.predecessors()
         cm.preds = tuple(frozenset(ids[p] for p in preds[s.id] if p in ids) for s in m.network.subtasks)
@@ -214,14 +256,45 @@ class Program:
         tup = "(" + ", ".join(args) + ("," if len(args) == 1 else "") + ")"
         return f"({kind}, {name}, {tup}, {uid}, ctx)"
 
-    def _expand_fn(
-        self, m: Method, refs: list[tuple[int, CAction | CTask]], order: tuple[Subtask, ...]
+    def _segments(
+        self,
+        m: Method,
+        refs: list[tuple[int, CAction | CTask]],
+        order: tuple[Subtask, ...],
+        groups: list[tuple[int, tuple[str, ...]]],
+        own: list[Lit],
     ) -> str:
+        """Expanders for a total-order method: one per run of subtasks between late bindings. Each
+        run but the last ends in a BIND item whose LateStep binds the next group of parameters (its
+        subtasks' demands are leading then) and expands the next run. Returns the first expander."""
+        cuts = [0] + [k for k, _ in groups] + [len(order)]
+        steps = [LateStep() for _ in groups]
+        bound = {p.name for p in m.params} - {v for _, names in groups for v in names}
+        names = []
+        for s in range(len(cuts) - 1):
+            tail = "rest"
+            if s < len(groups):
+                step = self.gen.value(("STEP", id(steps[s])), "S", lambda st=steps[s]: st)
+                tail = f"(({BIND}, {step}, b, uid, ctx), rest)"
+            names.append(self._expand_fn(m, refs, order[cuts[s] : cuts[s + 1]], tail))
+        for s, (k, new) in enumerate(groups):
+            hard, soft = self.hoister.conditions(m, start=k)
+            now = bound | set(new)
+            lits = [lit for lit in _dedupe(own + hard) if lit.vars & set(new) and lit.vars <= now]
+            prefer = [a for a in soft if free_vars(a) & set(new) and free_vars(a) <= now]
+            self._late.append((steps[s], self.gen.binder(m.name, m.params, new, lits, prefer), names[s + 1]))
+            bound = now
+        return names[0]
+
+    def _expand_fn(
+        self, m: Method, refs: list[tuple[int, CAction | CTask]], run: Sequence[Subtask], tail: str
+    ) -> str:
+        """``f(b, rest, uid, ctx)``: the agenda with ``run`` (subtasks of ``m``) in front of ``tail``."""
         name = self.gen.fresh(f"_exp_{''.join(c if c.isalnum() else '_' for c in m.name)[:30]}_")
         position = {s.id: i for i, s in enumerate(m.network.subtasks)}
         params = [p.name for p in m.params]
-        expr = "rest"
-        for sub in reversed(order):
+        expr = tail
+        for sub in reversed(run):
             i = position[sub.id]
             kind, ref = refs[i]
             expr = f"({self._item(kind, ref, sub, params, f'uid + {i}')}, {expr})"
@@ -300,6 +373,23 @@ def _dedupe(lits: list[Lit]) -> list[Lit]:
             seen.add(key)
             out.append(lit)
     return out
+
+
+def _late_groups(m: Method, order: Sequence[Subtask]) -> list[tuple[int, tuple[str, ...]]]:
+    """The parameters that can be bound late, grouped by the position of the subtask that first uses
+    them: those not in the task, the precondition or the first subtask (and used by some subtask)."""
+    first: dict[str, int] = {}
+    for k, sub in enumerate(order):
+        for a in sub.args:
+            if is_var(a):
+                first.setdefault(a, k)
+    early = {a for a in m.task_args if is_var(a)} | free_vars(m.precondition)
+    groups: dict[int, list[str]] = {}
+    for p in m.params:
+        k = first.get(p.name, 0)
+        if p.name not in early and k > 0:
+            groups.setdefault(k, []).append(p.name)
+    return [(k, tuple(names)) for k, names in sorted(groups.items())]
 
 
 def _fact_templates(m: Method) -> tuple[tuple[str, tuple[int | tuple[str], ...]], ...]:

@@ -18,6 +18,7 @@ One Planner runs one search at a time: it owns a single mutable state.
 
 from __future__ import annotations
 
+import math
 import random
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from time import perf_counter
@@ -25,7 +26,7 @@ from typing import Any
 
 import msgspec
 
-from services.planner.compile import conjuncts
+from services.planner.compile import SearchTimeout, conjuncts
 from services.planner.explain import build_plan, satisfied_facts
 from services.planner.model import (
     And,
@@ -40,7 +41,7 @@ from services.planner.model import (
     is_var,
 )
 from services.planner.plan import Plan, PlanResult, Status
-from services.planner.program import COMPOUND, PRIMITIVE, SEQUENCE, CMethod, CTask, Program
+from services.planner.program import BIND, COMPOUND, PRIMITIVE, SEQUENCE, CMethod, CTask, Program
 
 STRATEGIES = ("first", "random")
 
@@ -50,13 +51,14 @@ Alternatives = Callable[[CTask, tuple[str, ...]], Iterator[tuple[CMethod, tuple[
 class _Run:
     """Limits and counters of one search."""
 
-    __slots__ = ("deadline", "max_depth", "expansions", "cycles", "bounded", "timed_out")
+    __slots__ = ("deadline", "max_depth", "expansions", "cycles", "repeats", "bounded", "timed_out")
 
     def __init__(self, timeout: float | None, max_depth: int | None) -> None:
         self.deadline = perf_counter() + timeout if timeout is not None else None
         self.max_depth = max_depth or 0
         self.expansions = 0
         self.cycles = 0
+        self.repeats = 0  # search nodes cut because the same node had already failed
         self.bounded = 0
         self.timed_out = False
 
@@ -161,22 +163,20 @@ class Planner:
         for interleaving in phases:
             prog = self.program(not interleaving)
             prog.state.reset(initial)
+            prog.gen.ns["DEADLINE"][0] = run.deadline if run.deadline is not None else math.inf
             goal_test = self._goal(prog, goal) if goal is not None else None
             method_alts = _first if rng is None else _shuffled(rng)
             if goal is not None:
                 method_alts = _protecting(method_alts, prog, goal)
             found_any = False
-            for roots in self._roots(prog, network, params):
+            starts = self._starts(prog, network, order, params, interleaving)
+            for start, first_uid in starts:
                 prog.state.undo(0)
-                size = len(roots)
+                size = len(network.subtasks)
                 if interleaving:
-                    found = _partial_order(
-                        prog, _network(network, roots), size, run, goal_test, method_alts, rng
-                    )
+                    found = _partial_order(prog, start, first_uid, run, goal_test, method_alts, rng)
                 else:
-                    found = _total_order(
-                        prog, _agenda(network, order, roots), size, run, goal_test, method_alts, rng
-                    )
+                    found = _total_order(prog, start, first_uid, run, goal_test, method_alts, rng)
                 try:
                     for steps, decs in found:
                         found_any = True
@@ -205,6 +205,30 @@ class Planner:
                 self._networks.clear()
             found = self._networks[key] = (network, network.linear())
         return found
+
+    def _starts(
+        self,
+        prog: Program,
+        network: TaskNetwork,
+        order: tuple[Subtask, ...] | None,
+        params: Sequence[Param],
+        interleaving: bool,
+    ) -> Iterator[tuple[Any, int]]:
+        """Where a search starts (an agenda or a network) and its first free uid. An agenda search of
+        a network with variables starts from one synthetic task that binds them as it goes."""
+        variables = params or any(is_var(a) for s in network.subtasks for a in s.args)
+        if variables and not interleaving:
+            key = ("top", id(prog), msgspec.msgpack.encode((network, params)))
+            top = self._cache.get(key)
+            if top is None:
+                top = self._cache[key] = prog.top_task(network, params)
+            yield ((COMPOUND, top, (), -1, _TOP), None), len(network.subtasks)
+            return
+        for roots in self._roots(prog, network, params):
+            if interleaving:
+                yield _network(network, roots), len(roots)
+            else:
+                yield _agenda(network, order, roots), len(roots)
 
     def _roots(self, prog: Program, network: TaskNetwork, params: Sequence[Param]) -> Iterator[list[tuple]]:
         """The initial network's task items, once per binding of its variables (usually exactly once)."""
@@ -240,6 +264,11 @@ class Planner:
         return test  # type: ignore[return-value]
 
 
+# The context of the synthetic task of an initial network with variables: depth -1, so its subtasks,
+# like the root tasks of any other network, are at depth 1.
+_TOP = (None, None, 0, 0, -1, None)
+
+
 def _sequence(tasks: Sequence[Subtask]) -> TaskNetwork:
     """A task list as a total-order network (missing or repeated ids replaced)."""
     subs = tuple(Subtask(f"_t{i}", s.name, s.args, s.pos) for i, s in enumerate(tasks))
@@ -268,15 +297,18 @@ def _network(network: TaskNetwork, roots: list[tuple]) -> tuple:
 
 
 def _failure(run: _Run, timeout: float | None, max_depth: int | None, seconds: float) -> PlanResult:
+    cuts = [f"{run.cycles} branches pruned as cycles"] if run.cycles else []
+    cuts += [f"{run.repeats} as repeats of failed search nodes"] if run.repeats else []
+    pruned = f" ({', '.join(cuts)})" if cuts else ""
     if run.timed_out:
-        return PlanResult(Status.TIMEOUT, None, f"no plan found within {timeout} s", seconds, run.expansions)
+        reason = f"no plan found within {timeout} s{pruned}"
+        return PlanResult(Status.TIMEOUT, None, reason, seconds, run.expansions)
     if run.bounded:
-        reason = f"depth bound {max_depth} reached on {run.bounded} branches; no plan within the bound"
+        reason = (
+            f"depth bound {max_depth} reached on {run.bounded} branches; no plan within the bound{pruned}"
+        )
         return PlanResult(Status.BOUND, None, reason, seconds, run.expansions)
-    reason = "search space exhausted"
-    if run.cycles:
-        reason += f" ({run.cycles} branches pruned as cycles)"
-    return PlanResult(Status.NO_PLAN, None, reason, seconds, run.expansions)
+    return PlanResult(Status.NO_PLAN, None, f"search space exhausted{pruned}", seconds, run.expansions)
 
 
 # --- method choice ----------------------------------------------------------------------------------
@@ -369,6 +401,11 @@ def _total_order(
     # cycle is found in O(1) however deep the recursion; `opened` undoes its changes on backtracking.
     open_: dict[tuple, int] = {}
     opened: list[tuple[tuple, int]] = []
+    # Search nodes (task, args, state hash, continuation) whose every alternative failed; the same node
+    # met again elsewhere fails too. `tried` holds the open ones, by stack height.
+    failed: dict[tuple, Any] = {}
+    tried: list[tuple] = []
+    solutions = 0
     uid = next_uid
     max_depth = run.max_depth
     deadline = run.deadline
@@ -391,15 +428,26 @@ def _total_order(
                     task, args, ctx = item[1], item[2], item[4]
                     depth = ctx[4] + 1 if ctx is not None else 1
                     h = trail[-1][2] if trail else 0
+                    after = rest
+                    while after is not None and after[0][0] == _END:
+                        after = after[1]
+                    node = (task, args, h, id(after))
                     if max_depth and depth > max_depth:
                         run.bounded += 1
                     elif task.recursive and (task, args, h) in open_:
                         run.cycles += 1
+                    elif node in failed:
+                        run.repeats += 1
                     else:
                         mark = len(trail)
                         here = (task, args, h, mark, depth, ctx)
                         alts = alternatives(task, args)
                         stack.append((alts, item, rest, here, mark, len(steps), len(decs), len(opened)))
+                        tried.append((len(stack), node, after, solutions, run.bounded))
+                elif kind == BIND:
+                    expansions += 1
+                    choices = _late_choices(item, rest, rng)
+                    stack.append((choices, item, rest, None, len(trail), len(steps), len(decs), len(opened)))
                 elif kind == _END:
                     key = item[1]
                     n = open_[key] - 1
@@ -419,6 +467,7 @@ def _total_order(
                     choices = _sequence_choices(net, ready, rest, rng)
                     stack.append((choices, item, rest, None, len(trail), len(steps), len(decs), len(opened)))
             elif goal is None or goal():
+                solutions += 1
                 yield steps, decs
             # Take the next alternative of the innermost open choice, backtracking as far as needed.
             while stack:
@@ -436,28 +485,59 @@ def _total_order(
                         del open_[key]
                 alt = next(alts, None)
                 if alt is None:
+                    if tried and tried[-1][0] == len(stack):
+                        _, node, after, found, bounded = tried.pop()
+                        if found == solutions and bounded == run.bounded:
+                            if len(failed) > _MAX_FAILED:
+                                failed.clear()
+                            failed[node] = after  # keeps `after` alive, so its id stays unique
                     stack.pop()
                     continue
                 method, b = alt
                 if method is None:  # a sequence's next task: ``b`` is the agenda it leads to
                     agenda = b
                     break
-                decs.append((item, method, b, uid, facts_now(method, b) if method.complex else None))
+                if method is _LATE:  # late bindings: ``b`` is (child uid base, bindings, agenda)
+                    decs.append((None, b[0], b[1]))
+                    agenda = b[2]
+                    break
+                if item[3] >= 0:
+                    base = uid
+                    uid += method.size
+                else:
+                    base = 0  # the synthetic task of an initial network: its children are the roots
+                decs.append((item, method, b, base, facts_now(method, b) if method.complex else None))
                 if here[0].recursive:
                     key = here[:3]
                     open_[key] = open_.get(key, 0) + 1
                     opened.append((key, 1))
                     rest = ((_END, key, None, -1, None), rest)
-                agenda = method.expand(b, rest, uid, here)
-                uid += method.size
+                agenda = method.expand(b, rest, base, here)
                 break
             else:
                 return
+    except SearchTimeout:
+        run.timed_out = True
     finally:
         run.expansions += expansions
 
 
 _END = 3  # agenda item closing a recursive task's decomposition: ``(_END, key, None, -1, None)``
+_MAX_FAILED = 2_000_000  # failed search nodes remembered at most (then forgotten all at once)
+
+
+_LATE = object()  # marks an alternative that completes a method's late bindings
+
+
+def _late_choices(item: tuple, rest: Any, rng: random.Random | None) -> Iterator[tuple]:
+    """The ways to bind a method's next group of late parameters, each with the agenda it leads to."""
+    step, b, uid, ctx = item[1], item[2], item[3], item[4]
+    found = step.binder(b)
+    if rng is not None:
+        found = list(found)
+        rng.shuffle(found)
+    for full in found:
+        yield _LATE, (uid, full, step.expand(full, rest, uid, ctx))
 
 
 def _next_in_sequence(net: tuple, j: int, rest: Any) -> Any:
@@ -545,6 +625,8 @@ def _partial_order(
                 stack.pop()
             else:
                 return
+    except SearchTimeout:
+        run.timed_out = True
     finally:
         run.expansions += expansions
 

@@ -1,0 +1,79 @@
+"""The decider service: state updates from every perception source in, assistive intents out.
+
+Subscribes ``state/*``, feeds each update to :class:`~services.decider.cueing.Cueing` and checks for
+idleness every ``tick`` seconds; each decision goes out on ``intent`` as an :class:`Intent` whose
+``conditions`` carry the chosen ``level`` (and the facts that triggered it). The level rides in the intent
+rather than in a ``state/decider`` update so the planner cannot plan an intent against the level before
+it: its state and intent subscriptions run on separate threads, so two messages on two keys may be
+handled in either order. An intent published while handling an update continues that update's trace.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Sequence
+
+from services.decider.cueing import Cueing, Decision
+from shared import logs
+from shared.bus import Bus, Received
+from shared.keys import ANY, check_name
+from shared.messages import Intent, StateUpdate
+
+log = logs.get_logger("decider.service")
+
+
+class Decider:
+    """The decider on a bus: call :meth:`run` to serve until SIGINT or SIGTERM."""
+
+    def __init__(self, bus: Bus, cueing: Cueing, robots: Sequence[str] = (), tick_s: float = 0.25) -> None:
+        self.bus, self.cueing, self.tick_s = bus, cueing, tick_s
+        self.robots = tuple(check_name(robot, "robot") for robot in robots)
+        self._lock = threading.Lock()  # the core is not thread-safe: updates and ticks come on two threads
+        self._stop = threading.Event()
+
+    def run(self) -> None:
+        self.bus.subscribe(self.bus.keys.state(ANY), StateUpdate, self.on_state)
+        ticker = threading.Thread(target=self._tick_loop, name="decider-tick", daemon=True)
+        ticker.start()
+        try:
+            self.bus.serve()
+        finally:
+            self._stop.set()
+            ticker.join(2.0)
+
+    def on_state(self, update: StateUpdate, _: Received) -> None:
+        with self._lock:
+            decision = self.cueing.observe(
+                update.facts, update.cleared, source=update.source, now=time.monotonic()
+            )
+            if decision is not None:
+                self._publish(decision)
+
+    def _tick_loop(self) -> None:
+        while not self._stop.wait(self.tick_s):
+            try:
+                with self._lock:
+                    decision = self.cueing.tick(time.monotonic())
+                    if decision is not None:
+                        self._publish(decision)
+            except Exception:  # one bad tick must not end idle detection for good
+                log.exception("idle check failed")
+
+    def _publish(self, decision: Decision) -> None:
+        intent = Intent(
+            origin=self.bus.origin,
+            intent=decision.intent,
+            robots=self.robots,
+            priority=decision.priority,
+            conditions=decision.conditions,
+        )
+        self.bus.publish(self.bus.keys.intent(), intent)
+        log.info(
+            "intent",
+            intent=decision.intent,
+            intent_id=intent.id,
+            situation=decision.situation,
+            help_level=decision.level,  # `level` is the log line's own
+            previous_help_level=decision.previous_level,
+        )

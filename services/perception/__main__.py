@@ -1,0 +1,47 @@
+"""``python -m services.perception [--seed N] [--rate HZ]``: run a simulated tangram session on the bus."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from services.perception.sdk import Perception
+from services.perception.service import SimulatedPerception
+from services.perception.simulated import Session, Temperament
+from shared import logs
+from shared.bus import BusError
+from shared.config import BusConfig, ConfigError
+from shared.keys import KeyExprError
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m services.perception", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("--seed", type=int, default=7, help="the simulated user's seed (%(default)s)")
+    parser.add_argument("--rate", type=float, default=2.0, help="ticks per second (%(default)s)")
+    parser.add_argument("--source", default="tangram", help="the state source to publish as (%(default)s)")
+    parser.add_argument("--no-warm-up", action="store_true", help="start with the task, not the warm-up")
+    parser.add_argument("--repeat", action="store_true", help="begin a new figure when one is done")
+    args = parser.parse_args(argv)
+    if args.rate <= 0:
+        parser.error("--rate must be positive")
+    try:
+        config = BusConfig.from_env()
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    logs.configure("perception", config.instance, config.log_level)
+    temperament = Temperament(warm_up_ticks=0) if args.no_warm_up else Temperament()
+    try:
+        with Perception(args.source, config, service="perception") as perception:
+            session = Session(args.seed, temperament, perception.ontology)
+            SimulatedPerception(perception, session, args.rate, args.repeat).run()
+    except (BusError, KeyExprError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

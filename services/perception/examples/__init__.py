@@ -1,0 +1,1 @@
+"""Example perception plug-ins built on ``services.perception.sdk``."""

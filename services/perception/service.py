@@ -1,0 +1,69 @@
+"""The simulated tangram session on the bus: publishes its state as a tangram perception would.
+
+Each tick (``rate`` per second) steps the :class:`~services.perception.simulated.Session` and publishes
+what it observed through the perception SDK (source ``tangram`` by default, service ``perception``). The
+session hears every intent a robot is sent a script for (``robot/*/script``; once for all the robots it
+goes to), so the robot's behaviour changes what the simulated user does next. With ``repeat``, a finished
+figure is followed by a new one (the next seed).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from dataclasses import replace
+
+from services.perception.sdk import Perception
+from services.perception.simulated import Session
+from shared import logs
+from shared.bus import Received
+from shared.keys import ANY
+from shared.messages import ActionScript
+
+log = logs.get_logger("perception.service")
+
+
+class SimulatedPerception:
+    """A session published through ``perception``; :meth:`run` serves until SIGINT or SIGTERM."""
+
+    def __init__(self, perception: Perception, session: Session, rate: float, repeat: bool = False) -> None:
+        self.perception, self.session, self.period, self.repeat = perception, session, 1.0 / rate, repeat
+        self._lock = threading.Lock()  # the session is stepped on one thread and hears on another
+        self._stop = threading.Event()
+        self._heard: deque[str] = deque(maxlen=64)  # intents heard lately
+
+    def run(self) -> None:
+        bus = self.perception.bus
+        bus.subscribe(bus.keys.script(ANY), ActionScript, self.on_script)
+        ticker = threading.Thread(target=self._tick_loop, name="perception-tick", daemon=True)
+        ticker.start()
+        try:
+            bus.serve()
+        finally:
+            self._stop.set()
+            ticker.join(2.0)
+
+    def on_script(self, script: ActionScript, _: Received) -> None:
+        with self._lock:
+            if script.intent_id in self._heard:
+                return  # the same intent on another robot: the user reacts to it once
+            self._heard.append(script.intent_id)
+            self.session.hear(script.intent)
+
+    def _tick_loop(self) -> None:
+        while not self._stop.wait(self.period):
+            try:
+                with self._lock:
+                    self._tick()
+            except Exception:  # one bad tick must not end the session for good
+                log.exception("session tick failed")
+
+    def _tick(self) -> None:
+        if self.session.finished and self.repeat:
+            self.session = replace(self.session, seed=self.session.seed + 1)
+            log.info("new session", seed=self.session.seed)
+        observation = self.session.step()
+        if observation is None:
+            return
+        self.perception.update(observation.facts, observation.cleared)
+        log.info("observed", note=observation.note, facts=observation.facts, cleared=observation.cleared)

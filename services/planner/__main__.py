@@ -1,0 +1,59 @@
+"""``python -m services.planner [--models FILE...] [--robots NAME...]``: run the planner service.
+
+The bus comes from the ``SAR_*`` variables (``shared/config.py``); see ``service.py`` for what it does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from services.planner import behavior
+from services.planner.service import DEFAULT_ROBOTS, run
+from shared.keys import KeyExprError, check_name
+
+
+def _robot(text: str) -> str:
+    try:
+        return check_name(text, "robot")
+    except KeyExprError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="python -m services.planner", description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--models",
+        nargs="+",
+        type=Path,
+        default=list(behavior.MODELS),
+        metavar="FILE",
+        help="HDDL domain files, composed in order (default: the social library and the tangram domain)",
+    )
+    parser.add_argument("--lexicon", type=Path, default=behavior.LEXICON, help="phrase lexicon (TOML)")
+    parser.add_argument(
+        "--robots",
+        nargs="*",
+        type=_robot,
+        default=list(DEFAULT_ROBOTS),
+        metavar="NAME",
+        help="robots an intent goes to when it names none (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--model-root",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="the folder a reload may load models from (default: the folder of --models)",
+    )
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    return run(args.models, lexicon=args.lexicon, robots=args.robots, model_root=args.model_root)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

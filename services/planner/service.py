@@ -1,0 +1,411 @@
+"""The planner as a service: the Zenoh edge of the behaviour planner (``python -m services.planner``).
+
+What it does on the bus (keys from ``shared/keys.py``, messages from ``shared/messages.py``):
+
+- ``state/<source>`` (StateUpdate): merged into the :class:`~services.planner.state_store.StateStore`.
+  A fact outside the ontology is refused alone (the rest applies) and reported as one ``Error``
+  (``bad-state``) on ``error/planner`` naming the source, each descriptor and value, and in the log.
+- ``intent`` (Intent): planned against the merged state with the intent's ``conditions`` over it; one
+  ActionScript per robot (the intent's, else the default robots) on ``robot/<robot>/script``, carrying the
+  intent id, then exactly one Outcome on ``outcome``: ``planned`` (a script id per robot),
+  ``no-behaviour`` (``unmet``: what no method found, or what the state lacks for the intent, such as a
+  level not yet reported) or ``rejected`` (``reason``: an unknown intent, a condition outside the
+  ontology, no robot, a malformed intent).
+- A malformed message on ``intent`` gets a rejected Outcome when its id and intent name can be read,
+  else an ``Error`` (``malformed``); one on ``state/*`` an ``Error``. Each is logged; serving goes on.
+- Queryables: ``planner/plan`` (Intent → its Outcome and ActionScripts, nothing published),
+  ``state`` (→ a StateUpdate per source holding the descriptors it last wrote) and ``planner/reload``
+  (Models → Models now served, or an Error naming every problem; the old models stay in service).
+
+Each subscription runs on its own bus worker, never on Zenoh's threads. State and intents come on
+different subscriptions, so the bus gives no order between them: an intent that must see a given state
+carries it in its ``conditions``. A Planner runs one search at a time, so planning (intents and plan
+queries) takes a lock; a reload parses and compiles on the reload worker and swaps the planner in with
+one assignment, so intents keep being planned with the old models meanwhile.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from threading import Lock
+from typing import Any
+
+import msgspec
+
+from services.planner import behavior
+from services.planner.behavior import BadState, BehaviorPlanner, NoBehavior, UnknownIntent
+from services.planner.errors import HddlError
+from services.planner.io.parser import load_domain
+from services.planner.state_store import StateStore, minimal_state
+from services.planner.validate import validate
+from shared import logs
+from shared.bus import Bus, BusError, Received
+from shared.config import BusConfig
+from shared.messages import (
+    Action,
+    ActionScript,
+    Error,
+    Id,
+    Intent,
+    IntentName,
+    MessageError,
+    Models,
+    Name,
+    Outcome,
+    StateUpdate,
+    Trace,
+    TraceStep,
+    TraceTask,
+    decode,
+)
+
+SERVICE = "planner"
+DEFAULT_ROBOTS = ("misty", "nao")
+log = logs.get_logger("planner.service")
+
+
+# ---- models ----------------------------------------------------------------------------------------
+class ModelError(ValueError):
+    """Models that cannot be served; ``problems`` names each (file, line and column where known)."""
+
+    def __init__(self, problems: Sequence[str]) -> None:
+        self.problems = list(problems)
+        super().__init__("\n".join(self.problems))
+
+
+def load_planner(files: Sequence[Path], lexicon: Path = behavior.LEXICON) -> BehaviorPlanner:
+    """Parse, validate and compile the domain ``files`` with ``lexicon``; a ModelError names every problem."""
+    try:
+        domain = load_domain(*files)
+    except HddlError as err:
+        raise ModelError([str(d) for d in err.diagnostics]) from None
+    problems = validate(domain)
+    if problems:
+        raise ModelError([str(d) for d in problems])
+    try:
+        planner = BehaviorPlanner(domain, lexicon=behavior.load_lexicon(lexicon))
+        _warm(planner)
+    except Exception as err:  # noqa: BLE001 - whatever a new model breaks, the old one must stay serving
+        problem = f"cannot compile or plan with the models and {lexicon}: {type(err).__name__}: {err}"
+        raise ModelError([problem]) from None
+    if not planner.intents:
+        raise ModelError([f"{', '.join(map(str, files))}: no task for any intent of the ontology"])
+    return planner
+
+
+def _warm(planner: BehaviorPlanner) -> None:
+    """Plan each intent once, so the first real intent does not pay for the planner's lazy caches."""
+    state = minimal_state(planner.ontology)
+    for intent in planner.intents:
+        with contextlib.suppress(behavior.BehaviorError):
+            planner.plan(intent, state)
+
+
+def within(root: Path, names: Sequence[str]) -> tuple[Path, ...]:
+    """``names`` as files under ``root`` (relative ones from it); a ModelError for any outside it.
+
+    A reload request comes from the bus: it must not make the planner read, and quote in its errors,
+    files outside its model folder.
+    """
+    root = root.resolve()
+    paths = tuple((root / name).resolve() for name in names)
+    outside = [name for name, path in zip(names, paths, strict=True) if not path.is_relative_to(root)]
+    if outside:
+        raise ModelError([f"{name}: outside the model folder {root}" for name in outside])
+    return paths
+
+
+# ---- behaviours as messages --------------------------------------------------------------------------
+def trace_of(script: behavior.ActionScript) -> Trace:
+    """The behaviour's decomposition tree in the message's form (step ``i`` became action ``i``)."""
+    tasks = tuple(
+        TraceTask(d.id, d.task, d.method, d.args, d.children, d.bindings, tuple(str(f) for f in d.facts))
+        for d in script.trace
+    )
+    below = {c for d in script.trace for c in d.children}
+    root = tuple(sorted(d.id for d in script.trace if d.id not in below))
+    steps = tuple(TraceStep(s.id, s.name, s.args, i) for i, s in enumerate(script.steps))
+    return Trace(root, tasks, steps)
+
+
+def actions_of(script: behavior.ActionScript) -> tuple[Action, ...]:
+    return tuple(Action(a.name, a.args) for a in script.action_list)
+
+
+# ---- reading what a malformed message still tells -----------------------------------------------------
+class _Legible(msgspec.Struct):
+    """Any JSON object: the fields of a malformed message that may still be read."""
+
+    id: Any = None
+    intent: Any = None
+    source: Any = None
+
+
+def _legible(raw: msgspec.Raw | None) -> _Legible:
+    if raw is None:
+        return _Legible()
+    try:
+        return decode(raw, _Legible)
+    except MessageError:
+        return _Legible()
+
+
+def _checked(value: object, kind: Any) -> str:
+    """``value`` if it is a valid ``kind`` (say, an Id), else ''."""
+    try:
+        return msgspec.convert(value, kind)
+    except msgspec.ValidationError:
+        return ""
+
+
+def _given(**fields: object) -> dict[str, object]:
+    """The fields that have a value, for a log line without empty ones."""
+    return {name: value for name, value in fields.items() if value}
+
+
+def _named(err: MessageError, expected: str, key: str) -> str:
+    """The error as text, naming the type expected (not the raw JSON a payload is first read as)."""
+    return str(MessageError(expected, err.path, err.reason, key))
+
+
+# ---- the service -----------------------------------------------------------------------------------
+class PlannerService:
+    """The planner on ``bus``: call :meth:`start` to subscribe and answer queries, then ``bus.serve()``."""
+
+    def __init__(
+        self,
+        bus: Bus,
+        planner: BehaviorPlanner,
+        files: Sequence[Path],
+        *,
+        lexicon: Path = behavior.LEXICON,
+        robots: Sequence[str] = DEFAULT_ROBOTS,
+        model_root: Path | None = None,
+    ) -> None:
+        self.bus = bus
+        self.planner = planner
+        self.files = tuple(files)
+        self.lexicon = lexicon
+        self.robots = tuple(robots)
+        self.model_root = model_root or Path(os.path.commonpath([f.resolve().parent for f in self.files]))
+        self.store = StateStore(planner.ontology)
+        self._planning = Lock()
+        self._error_key = bus.keys.error(SERVICE)
+
+    def start(self) -> None:
+        keys = self.bus.keys
+        self.bus.subscribe(keys.state("*"), msgspec.Raw, self._on_state, on_error=self._on_bad_state)
+        self.bus.subscribe(keys.intent(), msgspec.Raw, self._on_intent, on_error=self._on_bad_intent)
+        self.bus.queryable(keys.plan(), Intent, self._on_plan)
+        self.bus.queryable(keys.state_query(), None, self._on_state_query)
+        self.bus.queryable(keys.reload(), Models, self._on_reload)
+
+    # -- planning --
+    def decide(self, intent: Intent) -> tuple[Outcome, list[ActionScript]]:
+        """What becomes of ``intent`` in the current state: its Outcome and, when planned, its scripts."""
+        robots = tuple(dict.fromkeys(intent.robots or self.robots))
+        refusal = self._refusal(intent, robots)
+        if refusal:
+            return self._rejected(intent, refusal), []
+        try:
+            script = self._plan(intent)
+        except UnknownIntent as err:
+            return self._rejected(intent, str(err)), []
+        except BadState as err:  # facts are checked on entry: only something the intent needs is missing
+            return self._outcome(intent, "no-behaviour", unmet=tuple(err.problems)), []
+        except NoBehavior as err:
+            return self._outcome(intent, "no-behaviour", unmet=tuple(err.unmet) or (str(err),)), []
+        scripts = self._scripts(intent, script, robots)
+        return self._outcome(intent, "planned", scripts={s.robot: s.id for s in scripts}), scripts
+
+    def _refusal(self, intent: Intent, robots: tuple[str, ...]) -> str:
+        """Why ``intent`` cannot be planned whatever the model says, or ''."""
+        if not robots:
+            return "no robot: the intent names none and the planner has no default robots"
+        refused = self.store.checker.refused(intent.conditions) if intent.conditions else ()
+        return "conditions outside the ontology: " + "; ".join(map(str, refused)) if refused else ""
+
+    def _plan(self, intent: Intent) -> behavior.ActionScript:
+        conditions = intent.conditions
+        state = {**self.store.values, **conditions} if conditions else self.store.values  # no copy if none
+        planner = self.planner  # a reload may swap it meanwhile: this intent is planned with one model
+        with self._planning:
+            return planner.plan(intent.intent, state)
+
+    def _scripts(
+        self, intent: Intent, script: behavior.ActionScript, robots: tuple[str, ...]
+    ) -> list[ActionScript]:
+        actions, trace = actions_of(script), trace_of(script)  # built once, shared by every robot's script
+        return [
+            ActionScript(
+                origin=self.bus.origin,
+                intent_id=intent.id,
+                robot=robot,
+                priority=intent.priority,
+                intent=intent.intent,
+                description=script.description,
+                actionList=actions,
+                trace=trace,
+            )
+            for robot in robots
+        ]
+
+    def _decided(self, intent: Intent) -> tuple[Outcome, list[ActionScript]]:
+        """:meth:`decide`, with a failure of the planner itself turned into a rejection (one outcome each)."""
+        try:
+            return self.decide(intent)
+        except Exception as err:  # noqa: BLE001 - every intent gets its outcome, even on a planner bug
+            log.exception("planning failed", intent=intent.intent)
+            return self._rejected(intent, f"the planner failed: {type(err).__name__}: {err}"), []
+
+    def _outcome(self, intent: Intent, status: str, **fields: Any) -> Outcome:
+        return Outcome(
+            origin=self.bus.origin, intent_id=intent.id, intent=intent.intent, status=status, **fields
+        )
+
+    def _rejected(self, intent: Intent, reason: str) -> Outcome:
+        return self._outcome(intent, "rejected", reason=reason)
+
+    # -- intents --
+    def _on_intent(self, raw: msgspec.Raw, received: Received) -> None:
+        try:
+            intent = decode(raw, Intent)
+        except MessageError as err:
+            self._bad_intent(_named(err, "Intent", received.key), raw, received)
+            return
+        with logs.bound(intent_id=intent.id):
+            self._serve_intent(intent, received)
+
+    def _serve_intent(self, intent: Intent, received: Received) -> None:
+        started = time.time_ns()
+        outcome, scripts = self._decided(intent)
+        for script in scripts:  # the scripts first: robots start while the outcome is on its way
+            self.bus.publish(self.bus.keys.script(script.robot), script)
+        self.bus.publish(self.bus.keys.outcome(), outcome)
+        done = time.time_ns()
+        log.info(
+            "intent " + outcome.status,
+            intent=intent.intent,
+            queued_us=max(0, started - received.received_ns) // 1000,  # waiting in the bus worker's queue
+            plan_us=(done - started) // 1000,  # decided and published
+            **_given(scripts=outcome.scripts, unmet=outcome.unmet, reason=outcome.reason),
+        )
+
+    def _on_bad_intent(self, err: MessageError, received: Received) -> None:
+        self._bad_intent(_named(err, "Intent", received.key), None, received)
+
+    def _bad_intent(self, problem: str, raw: msgspec.Raw | None, received: Received) -> None:
+        legible = _legible(raw)
+        intent_id = _checked(legible.id, Id) or _checked(received.message_id, Id)
+        name = _checked(legible.intent, IntentName)
+        with logs.bound(intent_id=intent_id or None):
+            log.warning("malformed intent", problem=problem, **_given(sender=received.source))
+            if intent_id and name:
+                outcome = Outcome(
+                    origin=self.bus.origin,
+                    intent_id=intent_id,
+                    intent=name,
+                    status="rejected",
+                    reason=problem,
+                )
+                self.bus.publish(self.bus.keys.outcome(), outcome)
+            else:
+                self._publish_error("malformed", problem, received.key, intent_id)
+
+    # -- state --
+    def _on_state(self, raw: msgspec.Raw, received: Received) -> None:
+        try:
+            update = decode(raw, StateUpdate)
+        except MessageError as err:
+            self._bad_state(_named(err, "StateUpdate", received.key), raw, received)
+            return
+        refused = self.store.apply(update)
+        log.debug("state merged", source=update.source, facts=list(update.facts), cleared=update.cleared)
+        if refused:
+            for r in refused:
+                log.warning(
+                    "state fact refused", source=update.source, descriptor=r.descriptor, value=r.value
+                )
+            text = f"state from {update.source}: refused " + "; ".join(map(str, refused))
+            self._publish_error("bad-state", text, received.key, update.id)
+
+    def _on_bad_state(self, err: MessageError, received: Received) -> None:
+        self._bad_state(_named(err, "StateUpdate", received.key), None, received)
+
+    def _bad_state(self, problem: str, raw: msgspec.Raw | None, received: Received) -> None:
+        legible = _legible(raw)
+        source = _checked(legible.source, Name) or received.key.rsplit("/", 1)[-1]
+        log.warning("malformed state update", problem=problem, source=source)
+        about = _checked(legible.id, Id) or _checked(received.message_id, Id)
+        self._publish_error("malformed", f"state from {source}: {problem}", received.key, about)
+
+    def _publish_error(self, code: str, text: str, key: str, about: str = "") -> Error:
+        error = Error(origin=self.bus.origin, error=code, message=text, key=key, about=about)
+        self.bus.publish(self._error_key, error)
+        return error
+
+    # -- queries --
+    def _on_plan(self, intent: Intent | None, _: Received) -> list[Outcome | ActionScript]:
+        assert intent is not None  # the bus answers a query without an Intent itself
+        with logs.bound(intent_id=intent.id):
+            outcome, scripts = self._decided(intent)
+        return [outcome, *scripts]
+
+    def _on_state_query(self, _: None, __: Received) -> list[StateUpdate]:
+        return [
+            StateUpdate(
+                origin=self.bus.origin,
+                source=source,
+                time=max(h.time for h in held.values()),
+                facts={d: h.value for d, h in held.items()},
+            )
+            for source, held in self.store.by_source().items()
+        ]
+
+    def _on_reload(self, request: Models | None, received: Received) -> Models | Error:
+        assert request is not None
+        started = time.perf_counter()
+        try:
+            files = within(self.model_root, request.files) if request.files else self.files
+            planner = load_planner(files, self.lexicon)
+        except ModelError as err:
+            log.error("models refused; the old ones stay in service", problems=err.problems)
+            return self._publish_error("bad-model", str(err), received.key, request.id)
+        self.planner, self.files = planner, files  # one assignment: the next intent plans with the new model
+        log.info(
+            "models reloaded", files=[str(f) for f in files], seconds=round(time.perf_counter() - started, 3)
+        )
+        return Models(origin=self.bus.origin, files=tuple(map(str, files)), intents=tuple(planner.intents))
+
+
+# ---- the process ------------------------------------------------------------------------------------
+def run(
+    files: Sequence[Path] = behavior.MODELS,
+    *,
+    lexicon: Path = behavior.LEXICON,
+    robots: Sequence[str] = DEFAULT_ROBOTS,
+    model_root: Path | None = None,
+    config: BusConfig | None = None,
+) -> int:
+    """Load the models, serve until SIGINT or SIGTERM; the exit code (2: bad models, 1: no bus)."""
+    config = config or BusConfig.from_env()
+    logs.configure(SERVICE, config.instance, config.log_level)
+    try:
+        planner = load_planner(files, lexicon)
+    except ModelError as err:
+        log.error("cannot serve these models", files=[str(f) for f in files], problems=err.problems)
+        return 2
+    try:
+        with Bus(SERVICE, config) as bus:
+            PlannerService(bus, planner, files, lexicon=lexicon, robots=robots, model_root=model_root).start()
+            log.info("planner serving", files=[str(f) for f in files], robots=list(robots))
+            stopped = bus.serve()
+    except BusError as err:
+        log.error("bus failed", problem=str(err))
+        return 1
+    log.info("planner stopped", signal=stopped.name)
+    return 0

@@ -1,0 +1,1 @@
+"""A stand-in robot until the real bridges land: runs action scripts on a timeline and reports events."""

@@ -1,0 +1,595 @@
+"""Runs action scripts on any robot with one timing semantics: the shared core of every robot bridge.
+
+Pure asyncio, no bus: a bridge gives the runner a :class:`Driver` for its robot and an ``emit`` callback
+(to publish events), calls :meth:`ScriptRunner.submit` / :meth:`ScriptRunner.cancel` from the loop the
+runner's :meth:`ScriptRunner.run` task runs on (``loop.call_soon_threadsafe`` from bus threads), and
+answers the capabilities query with :meth:`ScriptRunner.capabilities`.
+
+Timing (``shared/DESIGN.md``, "Execution on robots"), the same on every robot
+-----------------------------------------------------------------------------
+- Actions start in ``actionList`` order, each without waiting for the one before to complete. The runner
+  awaits only the *sending* of a command (so commands reach the robot in order), never its completion.
+- ``Pause`` waits its milliseconds (0–10000, the ontology's range) before the next action starts; the
+  runner does it, the driver never sees it.
+- Speech queues: a ``SayText`` that starts while speech is playing waits until that speech ends, then
+  speaks (the runner keeps this queue, so a driver is asked to speak only when the robot is silent).
+  Actions after it do not wait. Its ``started`` event comes when it is really spoken.
+- A script has ``finished`` when every action has completed as the robot reports it (speech on its TTS
+  completion, motion after its duration); ``failed`` if any action failed (``error`` names each one).
+
+Events (``shared.messages``), all passed to ``emit``
+----------------------------------------------------
+- script: ``accepted`` on arrival, ``started``, then ``finished`` / ``failed``; or ``cancelled`` (``by`` the
+  Cancel's id, or ``shutdown``) / ``preempted`` (``by`` the script that displaced it). A script dropped
+  because the queue is full gets ``failed`` with ``error`` "dropped: …".
+- action: ``started`` (the robot took the command), then ``completed``; ``failed`` with the robot's error
+  (or a bad argument, or no completion within ``action_timeout``); ``skipped`` with a reason (an action
+  the robot cannot do and has no substitute for); ``substituted`` with what is done instead, then
+  ``started``/``completed`` of the substitute. Once a script is cancelled or preempted its actions report
+  nothing more: the script event is the last word on it.
+
+Priority
+--------
+A script of higher ``priority`` than the running one preempts it: the robot's speech and motion stop
+(``stop_speech``, ``stop_motion``), the old script reports ``preempted``, the new one starts. Equal or lower
+priority queues (highest first, then by arrival), at most ``queue_size`` scripts; one more drops the last
+in that order. A Cancel with a ``script_id`` stops that script (running or queued); without one, the
+running script and the whole queue, and it stops the robot's speech and motion even when idle.
+
+The driver interface (what a bridge implements; see :class:`Driver`)
+--------------------------------------------------------------------
+One async method per ontology action, taking the action's wire arguments already checked against the
+ontology's vocabularies, plus ``stop_speech`` and ``stop_motion``::
+
+    async def say_text(self, text: str) -> Done
+    async def point_at(self, direction: str, arm: str) -> Done        # direction: point-direction; arm: left/right/both
+    async def look_in_direction(self, direction: str) -> Done         # look-direction
+    async def set_eyes(self, emotion: str) -> Done                    # emotion
+    async def tilt_head(self, side: str, amount: str) -> Done         # left/right, small/large
+    async def stop_speech(self) -> None
+    async def stop_motion(self) -> None
+
+- Awaiting the method *sends* the command and returns once the robot accepted it; it raises
+  :class:`DriverError` (its text names the robot's error, e.g. ``POST head: HTTP 500 …``) if not.
+- The returned :data:`Done` resolves when the robot reports the action complete, or raises
+  :class:`DriverError` if the robot reports a failure. It may raise :class:`Interrupted` after a stop.
+- ``left``/``right`` are the robot's own (its left arm, turning to its left), whatever the robot's API calls them.
+- Every numeric value sent to the robot goes through the driver's ``limits`` (:class:`shared.robot_limits.Limits`)
+  first: nothing out of range reaches a robot.
+- ``actions`` names the ontology actions the driver performs; ``substitutions`` maps others to a
+  :class:`Substitution` (supported actions done instead, and a description for the capabilities);
+  anything else is reported ``skipped``. ``Pause`` is the runner's and need not be listed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextvars
+import heapq
+import itertools
+from collections.abc import Awaitable, Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Final, Protocol, runtime_checkable
+
+from shared import logs
+from shared import ontology as onto
+from shared.messages import (
+    Action,
+    ActionEvent,
+    ActionScript,
+    ActionStatus,
+    Cancel,
+    Capabilities,
+    Event,
+    Origin,
+    ScriptEvent,
+    ScriptStatus,
+)
+from shared.robot_limits import Limits
+
+log = logs.get_logger("script_runner")
+
+Done = Awaitable[None]
+"""Resolves when the robot reports an action complete; raises :class:`DriverError` if it failed."""
+
+METHODS: Final = {
+    "SayText": "say_text",
+    "PointAt": "point_at",
+    "LookInDirection": "look_in_direction",
+    "SetEyes": "set_eyes",
+    "TiltHead": "tilt_head",
+}
+"""The driver method that performs each ontology action (``Pause`` is the runner's own)."""
+
+SHUTDOWN: Final = "shutdown"
+
+
+# ---- the driver interface --------------------------------------------------------------------------
+class DriverError(Exception):
+    """The robot refused or failed a command; the text is the event's ``error`` (name the call and why)."""
+
+
+class Interrupted(DriverError):
+    """An action stopped before it completed (``stop_speech``, ``stop_motion`` or a newer command)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Substitution:
+    """What a robot does instead of an action it cannot do: ``replace`` turns the action into actions the
+    driver supports; ``description`` is what the capabilities say (e.g. "eye LEDs for SetEyes")."""
+
+    description: str
+    replace: Callable[[Action], Sequence[Action]]
+
+
+@runtime_checkable
+class Driver(Protocol):
+    """A robot as the runner drives it; see the module docstring for the contract."""
+
+    @property
+    def limits(self) -> Limits: ...
+
+    @property
+    def actions(self) -> frozenset[str]: ...
+
+    @property
+    def substitutions(self) -> Mapping[str, Substitution]: ...
+
+    async def say_text(self, text: str) -> Done: ...
+
+    async def point_at(self, direction: str, arm: str) -> Done: ...
+
+    async def look_in_direction(self, direction: str) -> Done: ...
+
+    async def set_eyes(self, emotion: str) -> Done: ...
+
+    async def tilt_head(self, side: str, amount: str) -> Done: ...
+
+    async def stop_speech(self) -> None: ...
+
+    async def stop_motion(self) -> None: ...
+
+
+async def done_now() -> None:
+    """A :data:`Done` for an action that is complete once the robot took it (an eye image, say)."""
+
+
+# ---- clocks ----------------------------------------------------------------------------------------
+class Clock(Protocol):
+    """Where the runner's time comes from: the event loop's (default) or a test's :class:`ManualClock`."""
+
+    def time(self) -> float: ...
+
+    async def sleep(self, seconds: float) -> None: ...
+
+
+class LoopClock:
+    """The running event loop's monotonic time."""
+
+    def time(self) -> float:
+        return asyncio.get_running_loop().time()
+
+    async def sleep(self, seconds: float) -> None:
+        await asyncio.sleep(max(0.0, seconds))
+
+
+class ManualClock:
+    """Time that moves only when a test calls :meth:`advance`, waking sleepers in deadline order."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+        self._sleepers: list[tuple[float, int, asyncio.Future[None]]] = []
+        self._order = itertools.count()
+
+    def time(self) -> float:
+        return self.now
+
+    async def sleep(self, seconds: float) -> None:
+        if seconds <= 0:
+            await asyncio.sleep(0)
+            return
+        future = asyncio.get_running_loop().create_future()
+        heapq.heappush(self._sleepers, (self.now + seconds, next(self._order), future))
+        await future
+
+    async def advance(self, seconds: float) -> None:
+        """Move time on by ``seconds``, letting what each wake-up starts run before the next one."""
+        target = self.now + seconds
+        await settle()
+        while self._sleepers and self._sleepers[0][0] <= target:
+            deadline, _, future = heapq.heappop(self._sleepers)
+            self.now = max(self.now, deadline)
+            if not future.done():
+                future.set_result(None)
+                await settle()
+        self.now = target
+        await settle()
+
+
+async def settle(rounds: int = 50) -> None:
+    """Let every ready task run until it waits (a few loop turns)."""
+    for _ in range(rounds):
+        await asyncio.sleep(0)
+
+
+# ---- argument checks -------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class _ArgSpec:
+    name: str
+    allowed: frozenset[str] | None = None  # a vocabulary's wire values; None: any text
+    minimum: int | None = None  # set for integer (duration) arguments
+    maximum: int | None = None
+
+
+def _arg_specs(o: onto.Ontology) -> dict[str, tuple[_ArgSpec, ...]]:
+    """Each ontology action's wire arguments, with the values the ontology allows."""
+    specs: dict[str, tuple[_ArgSpec, ...]] = {}
+    for action in o.actions:
+        params = {p.name: p for p in action.params}
+        specs[action.name] = tuple(_arg_spec(o, w, params) for w in action.args)
+    return specs
+
+
+def _arg_spec(o: onto.Ontology, wire: onto.WireArg, params: Mapping[str, onto.Param]) -> _ArgSpec:
+    if wire.source not in params:  # from the lexicon: free text
+        return _ArgSpec(wire.name)
+    vocabulary = o.vocabulary_by_name[params[wire.source].type]
+    if vocabulary.kind == "duration":
+        return _ArgSpec(wire.name, minimum=vocabulary.minimum or 0, maximum=vocabulary.maximum)
+    values = frozenset(str(v.value) for v in o.symbols(vocabulary.name).values())
+    return _ArgSpec(wire.name, allowed=values)
+
+
+def _problem(action: Action, specs: Sequence[_ArgSpec]) -> str:
+    """What is wrong with ``action``'s arguments, or ``""``."""
+    if len(action.args) != len(specs):
+        names = ", ".join(s.name for s in specs)
+        return f"{action.name} takes {len(specs)} argument(s) ({names}), got {len(action.args)}"
+    for spec, value in zip(specs, action.args, strict=True):
+        if spec.minimum is not None:
+            if not isinstance(value, int) or not spec.minimum <= value <= (spec.maximum or value):
+                return f"{spec.name}={value!r} is not an integer in {spec.minimum}..{spec.maximum}"
+        elif not isinstance(value, str) or not value.strip():
+            return f"{spec.name}={value!r} is not a non-empty string"
+        elif spec.allowed is not None and value not in spec.allowed:
+            return f"{spec.name}={value!r} is not one of {', '.join(sorted(spec.allowed))}"
+    return ""
+
+
+# ---- the runner ------------------------------------------------------------------------------------
+@dataclass(slots=True)
+class _Queued:
+    script: ActionScript
+    arrival: int
+    context: contextvars.Context
+
+
+@dataclass(eq=False, slots=True)
+class _Run:
+    """A script while it runs: its task, the tasks it spawned, its speech queue, what stopped it."""
+
+    script: ActionScript
+    context: contextvars.Context
+    task: asyncio.Task[None] | None = None
+    stop: tuple[ScriptStatus, str] | None = None
+    tasks: list[asyncio.Task[None]] = field(default_factory=list)
+    speech: asyncio.Task[None] | None = None  # the last speech, done when it has been heard
+    failures: list[str] = field(default_factory=list)
+
+
+class _Report:
+    """Emits the events of one action (``started`` once) and records its failure on the run."""
+
+    def __init__(self, runner: ScriptRunner, run: _Run, index: int, action: str) -> None:
+        self.runner, self.run, self.index, self.action = runner, run, index, action
+        self._started = False
+
+    def started(self) -> None:
+        if not self._started:
+            self._started = True
+            self.emit("started")
+
+    def failed(self, error: str) -> None:
+        self.run.failures.append(f"action {self.index} ({self.action}): {error}")
+        self.emit("failed", error=error)
+
+    def emit(self, status: ActionStatus, **detail: object) -> None:
+        self.runner._emit_action(self.run, self.index, self.action, status, **detail)
+
+
+class ScriptRunner:
+    """Runs scripts on ``driver`` for robot ``robot``; events go to ``emit`` (see the module docstring).
+
+    Start :meth:`run` as a task; call :meth:`submit`, :meth:`cancel` and :meth:`close` on its loop.
+    """
+
+    def __init__(
+        self,
+        driver: Driver,
+        *,
+        robot: str,
+        origin: Origin,
+        emit: Callable[[Event], object],
+        ontology: onto.Ontology | None = None,
+        queue_size: int = 8,
+        action_timeout: float = 60.0,
+        clock: Clock | None = None,
+    ) -> None:
+        if not isinstance(driver.limits, Limits):
+            raise TypeError("a driver must declare its limits (shared.robot_limits.Limits)")
+        if queue_size < 1:
+            raise ValueError("queue_size must be at least 1")
+        self.driver, self.robot, self.origin, self.emit = driver, robot, origin, emit
+        self.queue_size, self.action_timeout = queue_size, action_timeout
+        self.clock: Clock = clock or LoopClock()
+        self._specs = _arg_specs(ontology or onto.load())
+        self._queue: list[_Queued] = []
+        self._arrivals = itertools.count()
+        self._current: _Run | None = None
+        self._wake = asyncio.Event()
+        self._closed = False
+        self._halts: set[asyncio.Task[None]] = set()
+
+    # ---- what a bridge calls -----------------------------------------------------------------------
+    def capabilities(self) -> Capabilities:
+        """The actions this robot performs (with ``Pause``) and what it does instead of others."""
+        subs = {name: s.description for name, s in sorted(self.driver.substitutions.items())}
+        actions = sorted(set(self.driver.actions) | {"Pause"})
+        return Capabilities(origin=self.origin, robot=self.robot, actions=tuple(actions), substitutes=subs)
+
+    def submit(self, script: ActionScript) -> None:
+        """Accept ``script``: preempt the running one (higher priority) or queue behind it."""
+        self._emit_script(script, "accepted")
+        if self._closed:
+            self._emit_script(script, "cancelled", by=SHUTDOWN)
+            return
+        run = self._current
+        if run is not None and script.priority > run.script.priority:
+            self._interrupt(run, "preempted", script.id)
+        self._enqueue(script)
+        self._wake.set()
+
+    def cancel(self, cancel: Cancel) -> None:
+        """Stop the script ``cancel`` names, running or queued; without one, everything (see above)."""
+        for queued in [q for q in self._queue if cancel.script_id in (None, q.script.id)]:
+            self._queue.remove(queued)
+            self._emit_script(queued.script, "cancelled", by=cancel.id)
+        run = self._current
+        if run is not None and cancel.script_id in (None, run.script.id):
+            self._interrupt(run, "cancelled", cancel.id)
+        elif cancel.script_id is None:  # an emergency stop must stop the robot even when no script runs
+            task = asyncio.get_running_loop().create_task(self._halt())
+            self._halts.add(task)
+            task.add_done_callback(self._halts.discard)
+
+    async def run(self) -> None:
+        """Run scripts one after another until :meth:`close`."""
+        while not self._closed:
+            if not self._queue:
+                self._wake.clear()
+                await self._wake.wait()
+                continue
+            await self._perform(self._queue.pop(0))
+
+    async def close(self) -> None:
+        """Cancel what runs and what is queued (``by`` "shutdown"), and stop :meth:`run`."""
+        self._closed = True
+        self.cancel(Cancel(origin=self.origin, robot=self.robot, id=SHUTDOWN))
+        self._wake.set()
+        while self._current is not None or self._halts:
+            await asyncio.sleep(0.01)
+
+    # ---- queue and interruption --------------------------------------------------------------------
+    def _enqueue(self, script: ActionScript) -> None:
+        queued = _Queued(script, next(self._arrivals), contextvars.copy_context())
+        self._queue.append(queued)
+        self._queue.sort(key=lambda q: (-q.script.priority, q.arrival))
+        if len(self._queue) > self.queue_size:
+            dropped = self._queue.pop()
+            error = f"dropped: the queue of {self.queue_size} scripts is full"
+            self._emit_script(dropped.script, "failed", error=error)
+
+    def _interrupt(self, run: _Run, status: ScriptStatus, by: str) -> None:
+        # A task that already ended is not interrupted: its own outcome stands.
+        if run.stop is None and run.task is not None and run.task.cancel():
+            run.stop = (status, by)
+
+    async def _perform(self, queued: _Queued) -> None:
+        run = _Run(queued.script, queued.context)
+        self._current = run
+        try:
+            self._emit_script(run.script, "started", run=run)
+            run.task = asyncio.get_running_loop().create_task(self._execute(run), context=run.context.copy())
+            await asyncio.wait([run.task])
+            if run.stop is not None:
+                await self._halt()  # the robot is silent and still before anyone hears "preempted"
+                status, by = run.stop
+                self._emit_script(run.script, status, by=by, run=run)
+            elif run.task.exception() is not None:
+                self._emit_script(run.script, "failed", error=f"internal: {run.task.exception()!r}", run=run)
+            else:
+                error = "; ".join(run.failures)
+                self._emit_script(run.script, "failed" if error else "finished", error=error, run=run)
+        finally:
+            self._current = None
+
+    async def _halt(self) -> None:
+        for stop in (self.driver.stop_speech, self.driver.stop_motion):
+            try:
+                await stop()
+            except Exception as err:  # a robot that cannot stop is worth a loud log, not a dead runner
+                log.error("stop failed", robot=self.robot, stop=stop.__name__, error=str(err))
+
+    # ---- one script --------------------------------------------------------------------------------
+    async def _execute(self, run: _Run) -> None:
+        try:
+            for index, action in enumerate(run.script.actionList):
+                await self._step(run, index, action)
+            await asyncio.gather(*run.tasks, return_exceptions=True)
+        finally:
+            for task in run.tasks:
+                task.cancel()
+            await asyncio.gather(*run.tasks, return_exceptions=True)
+
+    async def _step(self, run: _Run, index: int, action: Action) -> None:
+        report = _Report(self, run, index, action.name)
+        if action.name not in self._specs:
+            report.emit("skipped", reason=f"{action.name} is not an ontology action")
+            return
+        problem = _problem(action, self._specs[action.name])
+        if problem:
+            report.failed(f"bad arguments: {problem}")
+            return
+        if action.name == "Pause":
+            report.started()
+            await self.clock.sleep(int(action.args[0]) / 1000)
+            report.emit("completed")
+            return
+        calls = self._calls(action, report)
+        if calls:
+            await self._start(run, report, calls)
+
+    def _calls(self, action: Action, report: _Report) -> tuple[Action, ...]:
+        """The supported actions that realise ``action`` (reporting a substitution or skip), or none."""
+        if action.name in self.driver.actions:
+            return (action,)
+        substitution = self.driver.substitutions.get(action.name)
+        if substitution is None:
+            report.emit("skipped", reason=f"unsupported: {self.robot} cannot {action.name}")
+            return ()
+        calls = tuple(substitution.replace(action))
+        bad = [c for c in calls if c.name not in self.driver.actions or _problem(c, self._specs[c.name])]
+        if not calls or bad:
+            report.failed(f"bad substitute for {action.name}: {bad or 'none'}")
+            return ()
+        report.emit("substituted", substitute=calls)
+        return calls
+
+    async def _start(self, run: _Run, report: _Report, calls: Sequence[Action]) -> None:
+        """Send ``calls`` in order (speech through the queue) and watch for their completion."""
+        waits: list[asyncio.Task[None]] = []
+        for call in calls:
+            if call.name == "SayText":
+                waits.append(await self._speak(run, report, call))
+                continue
+            try:
+                done = await self._send(call)
+            except DriverError as err:
+                report.failed(str(err))
+                return
+            report.started()
+            waits.append(self._spawn(run, self._bounded(done, call)))
+        self._spawn(run, self._finish(report, waits))
+
+    async def _speak(self, run: _Run, report: _Report, call: Action) -> asyncio.Task[None]:
+        """Speak now if the robot is silent, else after the speech before; the task ends when heard."""
+        previous = run.speech
+        if previous is None or previous.done():
+            try:
+                done = await self._send(call)
+            except DriverError as err:
+                run.speech = self._spawn(run, _raise(err))
+                return run.speech
+            report.started()
+            run.speech = self._spawn(run, self._bounded(done, call))
+        else:
+            run.speech = self._spawn(run, self._speak_after(previous, report, call))
+        return run.speech
+
+    async def _speak_after(self, previous: asyncio.Task[None], report: _Report, call: Action) -> None:
+        await asyncio.wait([previous])  # whatever became of it, the robot is silent now
+        done = await self._send(call)
+        report.started()
+        await self._bounded(done, call)
+
+    async def _finish(self, report: _Report, waits: Sequence[asyncio.Task[None]]) -> None:
+        results = await asyncio.gather(*waits, return_exceptions=True)
+        errors = [r for r in results if isinstance(r, BaseException)]
+        if errors:
+            report.failed(_describe(errors[0]))
+        else:
+            report.emit("completed")
+
+    async def _send(self, call: Action) -> Done:
+        """Ask the driver to start ``call``; any driver exception becomes a :class:`DriverError`."""
+        method = getattr(self.driver, METHODS[call.name])
+        try:
+            return await method(*call.args)
+        except DriverError:
+            raise
+        except Exception as err:
+            raise DriverError(_describe(err)) from err
+
+    async def _bounded(self, done: Done, call: Action) -> None:
+        """Await ``done``, failing if the robot reports nothing within ``action_timeout``."""
+        waiter = asyncio.ensure_future(done)
+        timer = asyncio.ensure_future(self.clock.sleep(self.action_timeout))
+        try:
+            finished, _ = await asyncio.wait({waiter, timer}, return_when=asyncio.FIRST_COMPLETED)
+            if waiter not in finished:
+                raise DriverError(f"{call.name}: no completion reported within {self.action_timeout:g} s")
+            waiter.result()
+        finally:
+            waiter.cancel()
+            timer.cancel()
+
+    def _spawn(self, run: _Run, coro: Awaitable[None]) -> asyncio.Task[None]:
+        task = asyncio.ensure_future(coro)
+        run.tasks.append(task)
+        return task
+
+    # ---- events ------------------------------------------------------------------------------------
+    def _emit_script(
+        self,
+        script: ActionScript,
+        status: ScriptStatus,
+        *,
+        error: str = "",
+        by: str = "",
+        run: _Run | None = None,
+    ) -> None:
+        event = ScriptEvent(
+            origin=self.origin,
+            intent_id=script.intent_id,
+            script_id=script.id,
+            robot=self.robot,
+            status=status,
+            error=error,
+            by=by,
+        )
+        if run is not None:  # in the script's context, so the event continues its trace
+            run.context.run(self._safe_emit, event)
+        else:
+            self._safe_emit(event)
+
+    def _emit_action(
+        self, run: _Run, index: int, action: str, status: ActionStatus, **detail: object
+    ) -> None:
+        event = ActionEvent(
+            origin=self.origin,
+            intent_id=run.script.intent_id,
+            script_id=run.script.id,
+            robot=self.robot,
+            index=index,
+            action=action,
+            status=status,
+            **detail,  # type: ignore[arg-type]
+        )
+        self._safe_emit(event)
+
+    def _safe_emit(self, event: Event) -> None:
+        try:
+            self.emit(event)
+        except Exception:  # a failing publisher must not stop the robot mid-script
+            log.exception("emit failed", robot=self.robot, status=event.status)
+
+
+async def _raise(err: BaseException) -> None:
+    raise err
+
+
+def _describe(err: BaseException) -> str:
+    text = str(err)
+    if isinstance(err, DriverError) and text:
+        return text
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
