@@ -83,10 +83,6 @@ class Child:
     codes: list[int] = field(default_factory=list)  # every exit code, in order
     pids: list[int] = field(default_factory=list)  # every process started, in order
 
-    @property
-    def running(self) -> bool:
-        return self.process is not None and self.process.poll() is None
-
 
 class Supervisor:
     """Starts, watches, restarts and stops children; every method is called from one thread."""
@@ -106,7 +102,6 @@ class Supervisor:
         self._backoff = backoff
         self._grace = grace
         self._clock = clock
-        self._stopping = False
 
     # ---- start and watch ---------------------------------------------------------------------------
     def start(self, names: Sequence[str] | None = None) -> None:

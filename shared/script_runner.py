@@ -351,16 +351,23 @@ class ScriptRunner:
 
     def cancel(self, cancel: Cancel) -> None:
         """Stop the script ``cancel`` names, running or queued; without one, everything (see above)."""
-        for queued in [q for q in self._queue if cancel.script_id in (None, q.script.id)]:
-            self._queue.remove(queued)
-            self._emit_script(queued.script, "cancelled", by=cancel.id)
-        run = self._current
-        if run is not None and cancel.script_id in (None, run.script.id):
-            self._interrupt(run, "cancelled", cancel.id)
-        elif cancel.script_id is None:  # an emergency stop must stop the robot even when no script runs
+        stopped = self._stop(cancel.script_id, cancel.id)
+        if not stopped and cancel.script_id is None:  # an emergency stop stops the robot even when idle
             task = asyncio.get_running_loop().create_task(self._halt())
             self._halts.add(task)
             task.add_done_callback(self._halts.discard)
+
+    def _stop(self, script_id: str | None, by: str) -> bool:
+        """Cancel the queued scripts and the running one that ``script_id`` names (None: all); whether
+        a running script was stopped."""
+        for queued in [q for q in self._queue if script_id in (None, q.script.id)]:
+            self._queue.remove(queued)
+            self._emit_script(queued.script, "cancelled", by=by)
+        run = self._current
+        if run is not None and script_id in (None, run.script.id):
+            self._interrupt(run, "cancelled", by)
+            return True
+        return False
 
     async def run(self) -> None:
         """Run scripts one after another until :meth:`close`."""
@@ -374,7 +381,7 @@ class ScriptRunner:
     async def close(self) -> None:
         """Cancel what runs and what is queued (``by`` "shutdown"), and stop :meth:`run`."""
         self._closed = True
-        self.cancel(Cancel(origin=self.origin, robot=self.robot, id=SHUTDOWN))
+        self._stop(None, SHUTDOWN)
         self._wake.set()
         while self._current is not None or self._halts:
             await asyncio.sleep(0.01)

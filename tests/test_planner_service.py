@@ -214,14 +214,17 @@ def _serve(
 ) -> Iterator[tuple[ServiceProcess, Client]]:
     config = router.client_config(namespace, instance=f"{namespace}-planner")
     client = Client(router.client_config(namespace, instance=f"{namespace}-test"))
-    with run_service("services.planner", *args, config=config, ready="planner") as planner:
-        yield planner, client
-        gone = threading.Event()
-        client.bus.watch(lambda p: gone.set() if not p.alive else None, "planner")
-        planner.process.send_signal(stop)
-        assert planner.process.wait(5) == 0, planner.output()  # a clean stop on SIGTERM and SIGINT
-        assert gone.wait(2)  # its liveliness token went at once, not after Zenoh's lease
-        assert f'"signal": "{stop.name}"' in planner.output()
+    try:
+        with run_service("services.planner", *args, config=config, ready="planner") as planner:
+            yield planner, client
+            seen = {True: threading.Event(), False: threading.Event()}
+            client.bus.watch(lambda p: seen[p.alive].set(), "planner")
+            assert seen[True].wait(2)
+            planner.process.send_signal(stop)
+            assert planner.process.wait(5) == 0, planner.output()  # a clean stop on SIGTERM and SIGINT
+            assert seen[False].wait(2)  # its liveliness token went at once, not after Zenoh's lease
+            assert f'"signal": "{stop.name}"' in planner.output()
+    finally:
         client.close()
 
 

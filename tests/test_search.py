@@ -589,7 +589,9 @@ def test_a_failed_search_node_is_not_searched_again():
     # before each remaining (serve); every (state, remaining tasks) node fails once and is cut after.
     dishes = " ".join(f"d{i}" for i in range(12))
     tasks = " ".join("(serve)" for _ in range(12))
-    d, p = model(MENU, problem(f"{dishes} - dish", f":ordered-subtasks (and {tasks})", goal="(served nothing)"))
+    d, p = model(
+        MENU, problem(f"{dishes} - dish", f":ordered-subtasks (and {tasks})", goal="(served nothing)")
+    )
     r = plan(d, p, timeout=20)
     assert r.status is Status.NO_PLAN
     assert "repeats of failed search nodes" in r.reason

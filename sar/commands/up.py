@@ -20,7 +20,6 @@ import argparse
 import importlib.util
 import os
 import sys
-import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
@@ -173,7 +172,6 @@ class _Alive:
 
     def __init__(self) -> None:
         self.instances: set[str] = set()
-        self.changed = threading.Event()
 
 
 def _watch(bus: Bus) -> _Alive:
@@ -186,7 +184,6 @@ def _watch(bus: Bus) -> _Alive:
         elif not presence.alive and presence.instance in alive.instances:
             alive.instances.discard(presence.instance)
             say(f"{presence.instance} left the bus")
-        alive.changed.set()
 
     bus.watch(on_change)
     return alive

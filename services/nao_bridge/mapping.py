@@ -2,27 +2,28 @@
 
 One frame for every robot: left and right are the robot's own. NAO's axes already agree with it:
 ``HeadYaw`` and both ``ShoulderRoll`` joints turn toward the robot's left when positive, and
-``HeadPitch`` / ``ShoulderPitch`` look or point *down* when positive. Every angle is clamped into
-``joints.LIMITS`` (``HeadPitch`` into its yaw-dependent range) before it leaves this module.
+``HeadPitch`` / ``ShoulderPitch`` look or point *down* when positive. Every angle goes through
+``joints.LIMITS`` (``HeadPitch`` through its range at the commanded yaw) before it leaves this module.
 
 | action | NAOqi call | values |
 |---|---|---|
-| `SayText text` | `ALTextToSpeech.say(text)` | backslashes removed, so text cannot smuggle in NAOqi tags (`\\pau=…\\`); empty text: no call |
-| `LookInDirection d` | `ALMotion.angleInterpolation(["HeadYaw","HeadPitch"], [[yaw],[pitch]], [[0.6],[0.6]], True)` | yaw +30° left / 0 / −30° right; pitch −25° upper row / 0 / +25° lower row (`up`, `down`, `center`…) |
-| `PointAt d arm` | `ALMotion.angleInterpolation([<S>ShoulderPitch, <S>ShoulderRoll, <S>ElbowYaw, <S>ElbowRoll, <S>WristYaw, <S>Hand], …, 1.2 s, True)` per arm (`both`: L and R in one call) | a gaze direction: straight arm (ElbowRoll ∓2°), open hand, ShoulderPitch −30° (upper) / 0 / +25° (lower), ShoulderRoll +30° (left) / 0 / −30° (right), clamped per arm (L −18…76°, R −76…18°); `upwards` pitch −90°; `straightOut` pitch 0; `downwards` pitch +45°; `default` the rest pose (pitch 80°, roll ±8°, ElbowYaw ∓70°, ElbowRoll ∓30°, hand 0.3) |
+| `SayText text` | `ALTextToSpeech.say(text)` | backslashes dropped, so text cannot carry NAOqi tags (`\\pau=…\\`); text of only spaces: no call |
+| `LookInDirection d` | `ALMotion.angleInterpolation(["HeadYaw", "HeadPitch"], [[yaw], [pitch]], [[0.6], [0.6]], True)` | yaw +30° (…Left, `left`) / 0 / −30° (…Right, `right`); pitch −25° (`upper…`, `up`) / 0 / +25° (`lower…`, `down`) |
+| `PointAt d arm` | `ALMotion.angleInterpolation([<S>ShoulderPitch, <S>ShoulderRoll, <S>ElbowYaw, <S>ElbowRoll, <S>WristYaw, <S>Hand], [[a] …], [[1.2] …], True)`, S = L, R or both in one call | a look direction: straight arm (ElbowRoll −2° L / +2° R), ElbowYaw 0, WristYaw 0, open hand (1.0), ShoulderPitch −30° (upper row) / 0 / +25° (lower row), ShoulderRoll +30° (left) / 0 / −30° (right), each clamped to its arm (L −18…76°, R −76…18°); `upwards` pitch −90°, `straightOut` 0°, `downwards` +45°, roll 0; `default` the rest pose: ShoulderPitch 80°, ShoulderRoll +8° L / −8° R, ElbowYaw −70° L / +70° R, ElbowRoll −30° L / +30° R, WristYaw 0, hand 0.3 |
 | `SetEyes e` | `ALLeds.fadeRGB("FaceLeds", r, g, b, 0.3)` | happy (1, .8, 0) yellow; confused (0, .3, 1) blue; thinking (.6, 0, 1) violet; scared (1, 0, 0) red; terrified (1, 0, .3) crimson; love (1, .2, .6) pink; looking (0, 1, 1) cyan; default (1, 1, 1) white |
-| `TiltHead side amount` | **substituted** (NAO has no head roll): `ALMotion.angleInterpolation(["HeadYaw","HeadPitch"], …, 0.5 s, True)` | from the head's last commanded pose, yaw +8° / +15° toward the side (small / large) and pitch +6° / +12° down: a cocked-head look; reported as `substituted` by `TiltTowards side amount` |
+| `TiltHead side amount` | **substituted**: NAO has no head roll | `LookInDirection lowerLeft` (side `left`) / `lowerRight` (`right`), small and large alike: the head turns 30° to that side and dips 25° (the runner reports `substituted`, then the look's own events) |
 | `Pause ms` | none: the script runner waits | |
 
-Timing: each call's future is its completion (``say`` returns when spoken, ``angleInterpolation`` when
-the last keyframe is reached, ``fadeRGB`` when the fade is done).
+Completion: each call's future (``say`` returns when spoken, ``angleInterpolation`` at its last keyframe,
+``fadeRGB`` when the fade is done).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Final, TypeVar
+from typing import Any, Final, TypeVar
 
 from services.nao_bridge.joints import LIMITS, head_pitch_range
 from shared.messages import Action
@@ -31,7 +32,6 @@ T = TypeVar("T")
 
 HEAD_S: Final = 0.6
 ARM_S: Final = 1.2
-TILT_S: Final = 0.5
 FADE_S: Final = 0.3
 FACE: Final = "FaceLeds"
 
@@ -62,7 +62,9 @@ POINT_DEG: Final[dict[str, tuple[float, float]]] = {
     "straightOut": (0.0, 0.0),
     "downwards": (45.0, 0.0),
 }
+# The left arm's rest; the right arm's roll and elbow axes mirror the left's.
 REST_DEG: Final = {"ShoulderPitch": 80.0, "ShoulderRoll": 8.0, "ElbowYaw": -70.0, "ElbowRoll": -30.0}
+MIRRORED: Final = frozenset({"ShoulderRoll", "ElbowYaw", "ElbowRoll"})
 REST_HAND: Final = 0.3
 ARMS: Final = {"left": ("L",), "right": ("R",), "both": ("L", "R")}
 EYES: Final[dict[str, tuple[float, float, float]]] = {
@@ -75,16 +77,24 @@ EYES: Final[dict[str, tuple[float, float, float]]] = {
     "looking": (0.0, 1.0, 1.0),
     "default": (1.0, 1.0, 1.0),
 }
-TILT_DEG: Final = {"small": (8.0, 6.0), "large": (15.0, 12.0)}  # (yaw toward the side, pitch down)
-TILT_SIDE: Final = {"left": 1.0, "right": -1.0}
-SUBSTITUTES: Final = {
-    "TiltHead": "TiltTowards: a small head turn toward the side and a dip (HeadYaw + HeadPitch); NAO has no head roll"
-}
-SUPPORTED: Final = ("SayText", "PointAt", "LookInDirection", "SetEyes", "TiltHead", "Pause")
+TILT_LOOK: Final = {"left": "lowerLeft", "right": "lowerRight"}
+TILT_DESCRIPTION: Final = (
+    "LookInDirection lowerLeft / lowerRight toward the tilt's side (small and large alike): "
+    "NAO has no head roll"
+)
 
 
 class MappingError(ValueError):
-    """An action whose arguments NAO cannot make sense of (the message says which and why)."""
+    """An action argument NAO has no mapping for (the message says which and why)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Call:
+    """One NAOqi call: ``service.method(*args)``."""
+
+    service: str
+    method: str
+    args: tuple[Any, ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +102,9 @@ class Say:
     """``ALTextToSpeech.say(text)``."""
 
     text: str
+
+    def call(self) -> Call:
+        return Call("ALTextToSpeech", "say", (self.text,))
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,8 +115,10 @@ class Move:
     angles: tuple[float, ...]
     seconds: float
 
-    def target(self, joint: str) -> float | None:
-        return self.angles[self.names.index(joint)] if joint in self.names else None
+    def call(self) -> Call:
+        angles = [[a] for a in self.angles]
+        times = [[self.seconds] for _ in self.names]
+        return Call("ALMotion", "angleInterpolation", (list(self.names), angles, times, True))
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,41 +129,11 @@ class Fade:
     rgb: tuple[float, float, float]
     seconds: float
 
+    def call(self) -> Call:
+        return Call("ALLeds", "fadeRGB", (self.group, *self.rgb, self.seconds))
+
 
 Command = Say | Move | Fade
-
-
-@dataclass(frozen=True, slots=True)
-class HeadPose:
-    """Where the head was last sent (radians), which a substituted tilt starts from."""
-
-    yaw: float = 0.0
-    pitch: float = 0.0
-
-
-@dataclass(frozen=True, slots=True)
-class Mapped:
-    """The calls that realise an action; ``substitute`` names what NAO did instead, when it did."""
-
-    commands: tuple[Command, ...]
-    substitute: tuple[Action, ...] = ()
-
-
-def map_action(action: Action, head: HeadPose = HeadPose()) -> Mapped:
-    """The NAOqi calls for ``action``; ``head`` is the head's last commanded pose (for ``TiltHead``)."""
-    args = action.args
-    if action.name == "SayText":
-        return Mapped(say(_arg(action, args, 0)))
-    if action.name == "LookInDirection":
-        return Mapped((look(_arg(action, args, 0)),))
-    if action.name == "PointAt":
-        return Mapped((point(_arg(action, args, 0), _arg(action, args, 1)),))
-    if action.name == "SetEyes":
-        return Mapped((eyes(_arg(action, args, 0)),))
-    if action.name == "TiltHead":
-        side, amount = _arg(action, args, 0), _arg(action, args, 1)
-        return Mapped((tilt(side, amount, head),), (Action("TiltTowards", (side, amount)),))
-    raise MappingError(f"NAO has no mapping for action {action.name!r}")
 
 
 def say(text: str) -> tuple[Say, ...]:
@@ -176,21 +161,24 @@ def point(direction: str, arm: str) -> Move:
     else:
         pitch, roll = _choose(POINT_DEG, direction, "PointAt direction")
         joints = {name: value for side in sides for name, value in _pointing(side, pitch, roll).items()}
-    return _move(joints, ARM_S)
+    clamped = LIMITS.clamp_all(joints)
+    return Move(tuple(clamped), tuple(clamped.values()), ARM_S)
 
 
 def eyes(emotion: str) -> Fade:
     return Fade(FACE, _choose(EYES, emotion, "SetEyes emotion"), FADE_S)
 
 
-def tilt(side: str, amount: str, head: HeadPose) -> Move:
-    sign = _choose(TILT_SIDE, side, "TiltHead direction")
-    turn, dip = _choose(TILT_DEG, amount, "TiltHead amount")
-    return head_move(head.yaw + sign * math.radians(turn), head.pitch + math.radians(dip), TILT_S)
+def tilt_substitute(action: Action) -> Sequence[Action]:
+    """What NAO does instead of ``TiltHead side amount`` (see the table)."""
+    side = action.args[0] if action.args else None
+    if not isinstance(side, str):
+        raise MappingError(f"TiltHead needs a side, got {list(action.args)!r}")
+    return (Action("LookInDirection", (_choose(TILT_LOOK, side, "TiltHead direction"),)),)
 
 
 def _pointing(side: str, pitch: float, roll: float) -> dict[str, float]:
-    """A straight arm with an open hand; ``side`` is ``L`` or ``R``."""
+    """A straight arm with an open hand; ``side`` is ``L`` or ``R``; roll is the same for both arms."""
     elbow = -2.0 if side == "L" else 2.0  # the straightest each elbow goes
     return {
         f"{side}ShoulderPitch": math.radians(pitch),
@@ -203,26 +191,12 @@ def _pointing(side: str, pitch: float, roll: float) -> dict[str, float]:
 
 
 def _rest(side: str) -> dict[str, float]:
-    mirror = 1.0 if side == "L" else -1.0  # the right arm's roll and elbow axes mirror the left's
+    sign = -1.0 if side == "R" else 1.0
     angles = {
-        f"{side}ShoulderPitch": math.radians(REST_DEG["ShoulderPitch"]),
-        f"{side}ShoulderRoll": mirror * math.radians(REST_DEG["ShoulderRoll"]),
-        f"{side}ElbowYaw": mirror * math.radians(REST_DEG["ElbowYaw"]),
-        f"{side}ElbowRoll": mirror * math.radians(REST_DEG["ElbowRoll"]),
-        f"{side}WristYaw": 0.0,
+        f"{side}{joint}": math.radians(sign * deg if joint in MIRRORED else deg)
+        for joint, deg in REST_DEG.items()
     }
-    return angles | {f"{side}Hand": REST_HAND}
-
-
-def _move(joints: dict[str, float], seconds: float) -> Move:
-    clamped = LIMITS.clamp_all(joints)
-    return Move(tuple(clamped), tuple(clamped.values()), seconds)
-
-
-def _arg(action: Action, args: tuple[object, ...], index: int) -> str:
-    if index >= len(args) or not isinstance(args[index], str):
-        raise MappingError(f"{action.name} needs a string argument {index + 1}, got {list(args)!r}")
-    return str(args[index])
+    return angles | {f"{side}WristYaw": 0.0, f"{side}Hand": REST_HAND}
 
 
 def _choose(table: dict[str, T], value: str, what: str) -> T:

@@ -60,6 +60,7 @@ def check_facts(
 
 
 def _fillers(ontology: onto.Ontology, facts: Mapping[str, StateValue]) -> dict[str, StateValue]:
+    """A valid value for each required descriptor ``facts`` leave out (only there to be checked)."""
     fillers: dict[str, StateValue] = {}
     for d in ontology.descriptors:
         if d.required and d.name not in facts and d.kind == "value" and d.type:

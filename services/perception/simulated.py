@@ -57,10 +57,11 @@ class Temperament:
     helped_fix: float = 0.8  # ... on the tries right after the robot helped
     helped_tries: int = 2
     idle: float = 0.03  # per tick: the user stops to think
-    idle_ticks: tuple[int, int] = (10, 60)
+    idle_ticks: tuple[int, int] = (10, 50)
     look_away: float = 0.5  # an idle period has the user look away
     frustration: int = 2  # errors in a row from which affect may turn negative
     frustrated: float = 0.6
+    frustration_ticks: int = 6  # ticks from the error to the frustration showing
     cheered: float = 0.6  # encouragement turns negative affect positive
     thanks: float = 0.15  # the user thanks the robot for a confirmation
     warm_up_ticks: int = 10  # ticks per warm-up step, time for the robot to do it (0: no warm-up)
@@ -233,6 +234,8 @@ class Session:
             and user.errors_in_row >= t.frustration
             and self._rng.random() < t.frustrated
         ):
+            # frustration shows a moment later, while the user stops to take in the failure
+            self._queue.extend([_QUIET] * t.frustration_ticks)
             self._queue.append(self._affect("negative", f"{user.errors_in_row} errors in a row"))
         facts = {"task-state": mistake.status, "next-move": mistake.fact}
         return Observation(facts, note=f"{how}: {mistake.status}, needs {mistake.fact}")

@@ -34,7 +34,8 @@ def build_plan(steps: Sequence[Any], decs: Sequence[DecRecord], root: Sequence[i
     """The plan of a search branch: ``steps`` are applied action items, ``decs`` decomposition records."""
     ids = {item[3]: i for i, item in enumerate(steps)}
     out_steps = tuple([Step(i, item[1].name, item[2]) for i, item in enumerate(steps)])
-    # Late-binding records ``(None, first child uid, bindings)`` complete a decomposition's bindings.
+    # Late-binding records ``(None, (first child uid, method), bindings)`` complete a decomposition's
+    # bindings (a method without subtasks shares its first child uid with the next decomposition).
     late = {d[1]: d[2] for d in decs if d[0] is None}
     by_uid = {d[0][3]: d for d in decs if d[0] is not None}
     order: list[DecRecord] = []
@@ -54,9 +55,11 @@ def build_plan(steps: Sequence[Any], decs: Sequence[DecRecord], root: Sequence[i
     return Plan(out_steps, tuple([ids[u] for u in root]), decompositions)
 
 
-def _decomposition(record: DecRecord, ids: dict[int, int], late: dict[int, tuple[str, ...]]) -> Decomposition:
+def _decomposition(
+    record: DecRecord, ids: dict[int, int], late: dict[tuple, tuple[str, ...]]
+) -> Decomposition:
     item, method, bindings, first, facts = record
-    bindings = late.get(first, bindings)
+    bindings = late.get((first, method), bindings)
     if facts is None:
         facts = _facts(method.facts, bindings)
     children = tuple([ids[u] for u in range(first, first + method.size)])

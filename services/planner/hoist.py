@@ -64,6 +64,7 @@ class Hoister:
             adds, dels = effect_predicates(a.effect)
             self.changed |= adds | dels
         self.reach = self._reach()
+        self.may_delete = self._may_delete()
         self.start: dict[str, frozenset[Template]] = {t: frozenset() for t in self.methods}
         self._fixpoint()
 
@@ -147,6 +148,45 @@ class Hoister:
         # A positive literal true later but false now needs an add before it; a negative one, a delete.
         return leading and pred not in (added if lit.kind == "pos" else deleted)
 
+    def subtask_deletes(self, sub: Subtask) -> list[tuple[str, tuple[str | None, ...]]]:
+        """What running ``sub`` may delete, over the terms of its method (None: any value)."""
+        action = self.actions.get(sub.name)
+        if action is not None:
+            if len(action.params) != len(sub.args):
+                return []
+            mapping: dict[str, str] = {p.name: t for p, t in zip(action.params, sub.args, strict=True)}
+            return [
+                (a.predicate, tuple(mapping.get(t) if is_var(t) else t for t in a.args))
+                for a in _all_deletes(action.effect)
+            ]
+        out = []
+        for pred, args in self.may_delete.get(sub.name, ()):
+            if all(not isinstance(t, int) or t < len(sub.args) for t in args):
+                out.append((pred, tuple(sub.args[t] if isinstance(t, int) else t for t in args)))
+        return out
+
+    def _may_delete(self) -> dict[str, frozenset[DeleteTemplate]]:
+        """For every task, what any action below it may delete, over the task's parameters."""
+        self.may_delete: dict[str, frozenset[DeleteTemplate]] = {t: frozenset() for t in self.methods}
+        for _ in range(_MAX_ROUNDS):
+            grew = False
+            for task, methods in self.methods.items():
+                found = set(self.may_delete[task])
+                for m in methods:
+                    slot: dict[str, int] = {}
+                    for i, t in enumerate(m.task_args):
+                        if is_var(t):
+                            slot.setdefault(t, i)
+                    for sub in m.network.subtasks:
+                        for pred, terms in self.subtask_deletes(sub):
+                            found.add((pred, tuple(_over_task(t, slot) for t in terms)))
+                if len(found) != len(self.may_delete[task]):
+                    self.may_delete[task] = frozenset(found)
+                    grew = True
+            if not grew:
+                break
+        return self.may_delete
+
     def _reach(self) -> dict[str, tuple[set[str], set[str]]]:
         """For every task, the predicates any action below it may add and may delete."""
         reach: dict[str, tuple[set[str], set[str]]] = {t: (set(), set()) for t in self.methods}
@@ -174,12 +214,36 @@ class Hoister:
         return reach.get(name, (set(), set()))
 
 
+# An atom some action below a task may delete: (predicate, args) where an int arg is a task parameter
+# index, a str a constant and None a value bound below the task (any value).
+DeleteTemplate = tuple[str, tuple[int | str | None, ...]]
+
+
+def _all_deletes(eff: Effect) -> list[Atom]:
+    """Every atom an effect may delete (conditional ones included)."""
+    if isinstance(eff, Literal):
+        return [] if eff.positive else [eff.atom]
+    if isinstance(eff, AndEffect):
+        return [a for e in eff.args for a in _all_deletes(e)]
+    if isinstance(eff, When | ForallEffect):
+        return _all_deletes(eff.body)
+    return []
+
+
 def _template(lit: Lit, slot: dict[str, int]) -> Template:
     f = lit.formula
     if isinstance(f, Equal):
         return (lit.kind, "", tuple(slot[t] if is_var(t) else t for t in (f.left, f.right)))
     assert isinstance(f, Atom)
     return (lit.kind, f.predicate, tuple(slot[t] if is_var(t) else t for t in f.args))
+
+
+def _over_task(term: str | None, slot: dict[str, int]) -> int | str | None:
+    if term is None:
+        return None
+    if is_var(term):
+        return slot.get(term)
+    return term
 
 
 def _instance(template: Template, args: Sequence[str]) -> Lit:

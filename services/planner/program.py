@@ -86,9 +86,9 @@ class CMethod:
         self.sinks: tuple[int, ...] = ()
         self.complex = False  # its precondition has parts whose matched facts depend on the state
         self.check: Any = None  # (partial order) ``check(b)``: do precondition and constraints hold now?
-        # What its primitive subtasks delete for sure: (predicate, argument template) where a template
-        # entry is a binding index, or a constant as a 1-tuple.
-        self.deletes: tuple[tuple[str, tuple[int | tuple[str], ...]], ...] = ()
+        # What its subtasks may delete: (predicate, argument template) where a template entry is a
+        # binding index, a constant as a 1-tuple, or None for any value.
+        self.deletes: tuple[tuple[str, tuple[int | tuple[str] | None, ...]], ...] = ()
         # The positive atoms of a literal-only precondition, as templates like ``deletes``: under the
         # chosen bindings they are the facts that satisfied it.
         self.facts: tuple[tuple[str, tuple[int | tuple[str], ...]], ...] = ()
@@ -99,11 +99,12 @@ class LateStep:
     uses them: ``binder(b)`` yields the completed bindings, ``expand(b, rest, uid, ctx)`` pushes the
     subtasks that follow."""
 
-    __slots__ = ("binder", "expand")
+    __slots__ = ("binder", "expand", "method")
 
-    def __init__(self) -> None:
+    def __init__(self, method: CMethod | None = None) -> None:
         self.binder: Any = None
         self.expand: Any = None
+        self.method = method
 
 
 class CTask:
@@ -221,7 +222,7 @@ class Program:
         cm.facts = _fact_templates(m)
         cm.subtasks = self._subtasks_fn(m, refs)
         if order is not None:
-            cm.expand = self._segments(m, refs, order, groups, lits)
+            cm.expand = self._segments(cm, m, refs, order, groups, lits)
         ids = {s.id: i for i, s in enumerate(m.network.subtasks)}
         preds = m.network.predecessors()
         cm.preds = tuple(frozenset(ids[p] for p in preds[s.id] if p in ids) for s in m.network.subtasks)
@@ -229,18 +230,15 @@ class Program:
         cm.sinks = tuple(i for i in range(cm.size) if i not in has_succ)
         return cm
 
-    def _deletes(self, m: Method) -> tuple[tuple[str, tuple[int | tuple[str], ...]], ...]:
+    def _deletes(self, m: Method) -> tuple[tuple[str, tuple[int | tuple[str] | None, ...]], ...]:
+        """What the method's subtasks (and anything below them) may delete, over its bindings: an int
+        is a binding index, a 1-tuple a constant, None any value."""
         slot = {p.name: i for i, p in enumerate(m.params)}
-        out = []
-        for sub in m.network.subtasks:
-            action = self.actions.get(sub.name)
-            if action is None or len(sub.args) != action.arity:
-                continue
-            mapping = {p.name: t for p, t in zip(action.action.params, sub.args, strict=True)}
-            for atom in _sure_deletes(action.action.effect):
-                terms = [mapping.get(a, a) for a in atom.args]
-                if all(not is_var(t) or t in slot for t in terms):
-                    out.append((atom.predicate, tuple(slot[t] if is_var(t) else (t,) for t in terms)))
+        out = dict.fromkeys(
+            (pred, tuple(None if t is None else (slot.get(t) if is_var(t) else (t,)) for t in terms))
+            for sub in m.network.subtasks
+            for pred, terms in self.hoister.subtask_deletes(sub)
+        )
         return tuple(out)
 
     def _item(self, kind: int, ref: CAction | CTask, sub: Subtask, params: Sequence[str], uid: str) -> str:
@@ -258,6 +256,7 @@ class Program:
 
     def _segments(
         self,
+        cm: CMethod,
         m: Method,
         refs: list[tuple[int, CAction | CTask]],
         order: tuple[Subtask, ...],
@@ -268,7 +267,7 @@ class Program:
         run but the last ends in a BIND item whose LateStep binds the next group of parameters (its
         subtasks' demands are leading then) and expands the next run. Returns the first expander."""
         cuts = [0] + [k for k, _ in groups] + [len(order)]
-        steps = [LateStep() for _ in groups]
+        steps = [LateStep(cm) for _ in groups]
         bound = {p.name for p in m.params} - {v for _, names in groups for v in names}
         names = []
         for s in range(len(cuts) - 1):

@@ -1,17 +1,26 @@
 """SHOP-style HTN search: forward decomposition with full backtracking over tasks, methods and bindings.
 
-A :class:`Planner` compiles a domain once (see ``program.py``) and then solves many small problems
-against it: ``solve`` returns the first plan a strategy finds, ``enumerate`` every distinct plan.
-:func:`plan` and :func:`enumerate_plans` are one-shot wrappers for a parsed problem.
+A :class:`Planner` compiles a domain once (``program.py``, with ``hoist.py`` and ``compile.py``) and then
+solves many small problems against it: ``solve`` returns the first plan a strategy finds, ``enumerate``
+every distinct plan. :func:`plan` and :func:`enumerate_plans` are one-shot wrappers for a parsed problem.
 
-Total-order networks are searched depth first on a linked-list agenda; partial-order networks choose
-among the tasks with no unfinished predecessor, and that choice is backtracked over too. The state is
-mutated in place and restored from its trail on backtracking.
+Total-order networks are searched depth first on a linked-list agenda. A method's parameters that first
+appear in a later subtask are bound when the search reaches that subtask (a BIND item), where that
+subtask's demands can already prune them. Partial-order networks are first searched *sequenced* (each
+network's tasks in any order its ordering allows, one whole subtree after another: fast, and every plan
+found is valid); if that finds nothing, with every interleaving, choosing among the tasks with no
+unfinished predecessor and backtracking over that choice too. The state is changed in place and
+restored from its trail on backtracking.
 
-Three things keep recursive domains from running forever, and each is reported as such: ``max_depth``
-(nesting of compound tasks, ``Status.BOUND``), ``timeout`` (``Status.TIMEOUT``), and cycle pruning:
-a compound task re-entered with the same arguments in the same state below itself is cut, since the
-outer occurrence can already do anything the inner one could (counted in the ``NO_PLAN`` reason).
+Method choice: ``first`` takes methods in file order and bindings in the state's (deterministic) order;
+when the problem has a goal, alternatives that may undo goal facts holding now go after the others.
+``random`` shuffles the alternatives with a generator seeded by ``seed``.
+
+Recursive domains cannot run forever, and what stopped a search is reported: ``max_depth`` (nesting of
+compound tasks, ``Status.BOUND``), ``timeout`` (``Status.TIMEOUT``), cycle pruning (a recursive task
+re-entered with the same arguments in the same state below itself is cut: the outer occurrence can do
+anything the inner one could) and failure memory (a search node, i.e. task, arguments, state and the
+rest of the agenda, that failed is not searched again); the last two are counted in the reason.
 
 One Planner runs one search at a time: it owns a single mutable state.
 """
@@ -331,8 +340,8 @@ def _shuffled(rng: random.Random) -> Alternatives:
 
 
 def _protecting(alternatives: Alternatives, prog: Program, goal: Formula) -> Alternatives:
-    """Alternatives reordered so that those whose primitive subtasks would delete a goal fact that
-    holds now come last (a stable reorder: nothing is dropped, ties keep their order)."""
+    """Alternatives reordered so that those whose subtasks (or anything below them) may delete more goal
+    facts that hold now come later (a stable reorder: nothing is dropped, ties keep their order)."""
     protect: dict[str, set[tuple[str, ...]]] = {}
     for lit in conjuncts(goal):
         if lit.kind == "pos" and not lit.vars:
@@ -347,10 +356,19 @@ def _protecting(alternatives: Alternatives, prog: Program, goal: Formula) -> Alt
         n = 0
         for pred, template in method.deletes:
             goals = protect.get(pred)
-            if goals:
-                fact = tuple(b[t] if t.__class__ is int else t[0] for t in template)  # type: ignore[index]
-                if fact in goals and fact in relations[pred].facts:
-                    n += 1
+            if not goals:
+                continue
+            # None: bound below the method (or a late binding not made yet), so any value
+            pattern = [None if t is None else (b[t] if t.__class__ is int else t[0]) for t in template]  # type: ignore[index]
+            facts = relations[pred].facts
+            if None not in pattern:
+                n += tuple(pattern) in goals and tuple(pattern) in facts
+            else:
+                n += sum(
+                    1
+                    for g in goals
+                    if g in facts and all(p is None or p == v for p, v in zip(pattern, g, strict=True))
+                )
         return n
 
     def reordered(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
@@ -497,9 +515,9 @@ def _total_order(
                 if method is None:  # a sequence's next task: ``b`` is the agenda it leads to
                     agenda = b
                     break
-                if method is _LATE:  # late bindings: ``b`` is (child uid base, bindings, agenda)
-                    decs.append((None, b[0], b[1]))
-                    agenda = b[2]
+                if method is _LATE:  # late bindings: ``b`` is (child uid base, method, bindings, agenda)
+                    decs.append((None, b[:2], b[2]))
+                    agenda = b[3]
                     break
                 if item[3] >= 0:
                     base = uid
@@ -537,7 +555,7 @@ def _late_choices(item: tuple, rest: Any, rng: random.Random | None) -> Iterator
         found = list(found)
         rng.shuffle(found)
     for full in found:
-        yield _LATE, (uid, full, step.expand(full, rest, uid, ctx))
+        yield _LATE, (uid, step.method, full, step.expand(full, rest, uid, ctx))
 
 
 def _next_in_sequence(net: tuple, j: int, rest: Any) -> Any:

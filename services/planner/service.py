@@ -338,7 +338,7 @@ class PlannerService:
 
     def _bad_state(self, problem: str, raw: msgspec.Raw | None, received: Received) -> None:
         legible = _legible(raw)
-        source = _checked(legible.source, Name) or received.key.rsplit("/", 1)[-1]
+        source = _checked(legible.source, Name) or self.bus.keys.parse(received.key).source
         log.warning("malformed state update", problem=problem, source=source)
         about = _checked(legible.id, Id) or _checked(received.message_id, Id)
         self._publish_error("malformed", f"state from {source}: {problem}", received.key, about)

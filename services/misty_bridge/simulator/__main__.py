@@ -1,0 +1,52 @@
+"""``python -m services.misty_bridge.simulator [--host H] [--port N] [--speed X]``: serve a simulated Misty II.
+
+The bridge talks to it exactly as to a robot: ``python -m services.misty_bridge --misty http://H:N``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import signal
+import sys
+
+from services.misty_bridge.simulator.server import MistySim, start
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m services.misty_bridge.simulator", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on (%(default)s)")
+    parser.add_argument("--port", type=int, default=8080, help="port, 0 for a free one (%(default)s)")
+    parser.add_argument("--speed", type=float, default=1.0, help="speech this much faster (%(default)s)")
+    args = parser.parse_args(argv)
+    if args.speed <= 0:
+        parser.error("--speed must be positive")
+    return args
+
+
+async def serve(args: argparse.Namespace) -> None:
+    running = await start(MistySim(speed=args.speed), host=args.host, port=args.port)
+    print(f"simulated Misty at {running.url} (events: ws://{args.host}:{running.port}/pubsub)", flush=True)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        await stop.wait()
+    finally:
+        await running.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        asyncio.run(serve(parse_args(argv)))
+    except OSError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,244 @@
+"""The NAOqi client: one qi session to a NAO (or the simulated NAO), kept alive across losses.
+
+    client = NaoClient("tcp://nao.local:9559", on_connect=prepare)
+    client.start()                                   # connects in the background, and again after a loss
+    done = client.call("ALTextToSpeech", "say", "Hello")   # a concurrent.futures.Future
+    done.result()                                    # when NAO has said it (NaoCallError if it failed)
+
+Every call is asynchronous (qi's ``_async=True``): its future is the call's completion as NAOqi reports
+it, so a blocking NAOqi method (``say``, ``angleInterpolation``, ``fadeRGB``) completes when the robot is
+done. Nothing outside this module sees qi: futures are ``concurrent.futures.Future``.
+
+Losing the session (the robot reboots, the network drops, the simulator stops) fails every pending
+call with :class:`NaoCallError` and every new one with :class:`NaoUnavailable` at once, while a keeper
+thread connects again with exponential backoff (:class:`Backoff`). Once a session is up, the
+``on_connect`` hook runs (the bridge wakes the robot there) before calls are let through.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future
+from dataclasses import dataclass
+from typing import Any, Final, Protocol
+
+import qi
+
+from shared import logs
+
+log = logs.get_logger("nao_bridge.client")
+
+REQUIRED: Final = ("ALTextToSpeech", "ALMotion", "ALLeds", "ALRobotPosture", "ALMemory")
+OPTIONAL: Final = ("ALAutonomousLife",)  # a robot has it; a bare NAOqi may not
+
+
+class NaoUnavailable(ConnectionError):
+    """No session to NAO right now (the keeper is reconnecting), or a service NAO does not offer."""
+
+
+class NaoCallError(RuntimeError):
+    """NAOqi answered a call with an error, or the session was lost before it answered."""
+
+
+@dataclass(frozen=True, slots=True)
+class Backoff:
+    """Delays between connection attempts: ``initial`` s, times ``factor`` each failure, at most ``maximum``."""
+
+    initial: float = 0.2
+    factor: float = 2.0
+    maximum: float = 5.0
+
+    def delays(self) -> Iterator[float]:
+        delay = self.initial
+        while True:
+            yield delay
+            delay = min(self.maximum, delay * self.factor)
+
+
+class Calls(Protocol):
+    """What can call NAO: the client, and the session ``on_connect`` prepares."""
+
+    url: str
+
+    def call(self, service: str, method: str, *args: Any) -> Future[Any]: ...
+
+    def has(self, service: str) -> bool: ...
+
+
+@dataclass(slots=True)
+class Link:
+    """One live session and the proxies of its services; ``number`` tells sessions apart."""
+
+    url: str
+    number: int
+    session: Any
+    proxies: dict[str, Any]
+
+    def call(self, service: str, method: str, *args: Any) -> Future[Any]:
+        """Call ``service.method(*args)`` through this session; see :meth:`NaoClient.call`."""
+        what = f"{service}.{method}"
+        proxy = self.proxies.get(service)
+        if proxy is None:
+            raise NaoUnavailable(f"{what}: NAO at {self.url} has no {service}")
+        try:
+            pending = getattr(proxy, method)(*args, _async=True)
+        except (RuntimeError, AttributeError) as err:  # qi raises RuntimeError for a dead socket
+            raise NaoCallError(f"{what}: {_first_line(err)}") from None
+        return _future(pending, what)
+
+    def has(self, service: str) -> bool:
+        return service in self.proxies
+
+
+class NaoClient:
+    """A self-healing session to the NAOqi at ``url`` (``tcp://host:9559``); see the module docstring."""
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        backoff: Backoff = Backoff(),
+        on_connect: Callable[[Calls], object] | None = None,
+    ) -> None:
+        qi.logging.setLevel(
+            qi.logging.ERROR
+        )  # qi warns on stderr that no qi.Application exists: none is needed
+        self.url, self.backoff, self.on_connect = url, backoff, on_connect
+        self._link: Link | None = None
+        self._sessions = 0
+        self._lock = threading.Lock()
+        self._change = threading.Condition(self._lock)
+        self._lost = threading.Event()
+        self._closing = threading.Event()
+        self._thread = threading.Thread(target=self._keep, name="nao client", daemon=True)
+
+    # ---- life --------------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Connect in the background, and keep connecting whenever the session is lost."""
+        self._thread.start()
+
+    def close(self) -> None:
+        self._closing.set()
+        self._lost.set()
+        if self._thread.is_alive():
+            self._thread.join(5.0)
+        self._drop()
+
+    @property
+    def connected(self) -> bool:
+        return self._link is not None
+
+    def wait_connected(self, timeout: float) -> bool:
+        """Block until a session is up (and prepared), at most ``timeout`` s; whether it is."""
+        with self._change:
+            return self._change.wait_for(lambda: self._link is not None, timeout)
+
+    # ---- calls -------------------------------------------------------------------------------------
+    def call(self, service: str, method: str, *args: Any) -> Future[Any]:
+        """Call ``service.method(*args)`` on NAO; the future completes with NAOqi's answer.
+
+        Raises :class:`NaoUnavailable` at once while there is no session, :class:`NaoCallError` if the
+        call cannot be sent; the future fails with :class:`NaoCallError` if NAOqi reports an error.
+        """
+        link = self._link
+        if link is None:
+            raise NaoUnavailable(f"{service}.{method}: NAO at {self.url} is not connected (reconnecting)")
+        return link.call(service, method, *args)
+
+    def call_sync(self, service: str, method: str, *args: Any, timeout: float = 30.0) -> Any:
+        """:meth:`call` and wait for its answer."""
+        return self.call(service, method, *args).result(timeout)
+
+    def has(self, service: str) -> bool:
+        link = self._link
+        return link is not None and link.has(service)
+
+    # ---- the keeper thread -------------------------------------------------------------------------
+    def _keep(self) -> None:
+        delays = self.backoff.delays()
+        failures = 0
+        while not self._closing.is_set():
+            try:
+                self._connect()
+            except Exception as err:  # qi raises RuntimeError; a prepare hook may raise anything
+                failures += 1
+                delay = next(delays)
+                if failures == 1 or failures % 10 == 0:  # say it once, then now and then
+                    log.warning("cannot reach NAO", url=self.url, error=_first_line(err), retry_in=delay)
+                self._closing.wait(delay)
+                continue
+            delays, failures = self.backoff.delays(), 0
+            self._lost.wait()
+            if not self._closing.is_set():
+                log.warning("lost the session to NAO; reconnecting", url=self.url)
+            self._drop()
+
+    def _connect(self) -> None:
+        self._lost.clear()
+        session = qi.Session()
+        try:
+            session.connect(self.url)
+            proxies = {name: session.service(name) for name in REQUIRED}
+            proxies |= {name: session.service(name) for name in OPTIONAL if _offers(session, name)}
+            with self._lock:
+                self._sessions += 1
+                link = Link(self.url, self._sessions, session, proxies)
+            session.disconnected.connect(lambda _reason: self._on_lost(link))
+            if not session.isConnected():
+                raise NaoUnavailable("the session closed while connecting")
+            if self.on_connect is not None:  # before anyone else may call through the session
+                self.on_connect(link)
+        except Exception:
+            _close(session)
+            raise
+        with self._change:
+            self._link = link
+            self._change.notify_all()
+        log.info("connected to NAO", url=self.url, services=sorted(proxies))
+
+    def _on_lost(self, link: Link) -> None:
+        # On a qi thread: only flag it; the keeper closes the session and reconnects.
+        with self._lock:
+            if self._link is link:
+                self._link = None
+        self._lost.set()
+
+    def _drop(self) -> None:
+        with self._lock:
+            link, self._link = self._link, None
+        if link is not None:
+            _close(link.session)
+
+
+def _future(pending: Any, what: str) -> Future[Any]:
+    """A ``concurrent.futures.Future`` that follows the qi future ``pending``."""
+    future: Future[Any] = Future()
+
+    def settle(done: Any) -> None:  # on a qi thread
+        if done.hasError():
+            future.set_exception(NaoCallError(f"{what}: {_first_line(done.error())}"))
+        elif done.isCanceled():
+            future.set_exception(NaoCallError(f"{what}: cancelled"))
+        else:
+            future.set_result(done.value())
+
+    pending.addCallback(settle)
+    return future
+
+
+def _offers(session: Any, name: str) -> bool:
+    return any(info["name"] == name for info in session.services())
+
+
+def _close(session: Any) -> None:
+    try:
+        session.close()
+    except RuntimeError as err:  # closing a session that is already gone is no news
+        log.debug("closing the NAO session", error=str(err))
+
+
+def _first_line(err: object) -> str:
+    """qi appends the remote Python traceback ("At: …") to an error: the first line is the message."""
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__

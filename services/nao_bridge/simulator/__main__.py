@@ -1,0 +1,43 @@
+"""``python -m services.nao_bridge.simulator [--host H] [--port N] [--scale X]``: serve a simulated NAO.
+
+Prints ``listening on tcp://<host>:<port>`` once it serves (port 0: any free port) and runs until SIGINT
+or SIGTERM. ``--scale`` multiplies every simulated duration (0.2: five times faster than a robot).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from services.nao_bridge.simulator.server import SimulatedNao
+from shared import logs
+from shared.bus import catch_stop
+from shared.config import default_instance
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m services.nao_bridge.simulator", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("--host", default="127.0.0.1", help="where to listen (%(default)s)")
+    parser.add_argument("--port", type=int, default=9559, help="NAOqi's port (%(default)s); 0: any free one")
+    parser.add_argument("--scale", type=float, default=1.0, help="times every duration (%(default)s)")
+    args = parser.parse_args(argv)
+    if args.scale <= 0:
+        parser.error("--scale must be positive")
+    logs.configure("nao_sim", default_instance())
+    with catch_stop() as stop:
+        try:
+            nao = SimulatedNao(f"tcp://{args.host}:{args.port}", scale=args.scale)
+        except RuntimeError as err:  # qi's error for a port in use or an address it cannot bind
+            print(f"error: cannot listen on {args.host}:{args.port}: {err}", file=sys.stderr)
+            return 1
+        with nao:
+            print(f"listening on {nao.url}", flush=True)
+            logs.get_logger("nao_sim").info("serving", url=nao.url, scale=args.scale)
+            stop.wait()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

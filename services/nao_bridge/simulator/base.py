@@ -1,0 +1,115 @@
+"""What every simulated NAOqi service shares: the call record, the clock's time scale, argument checks.
+
+Each qi service object keeps only its NAOqi methods (qi exposes every public method, and methods starting
+with one underscore too); the logic lives in plain model classes beside it. A bound method goes through
+:func:`serve`, which records the call (for ``SARSimulator.calls()``) and, when the call fails, the error.
+
+qi advertises parameter types but does not enforce them on the Python side, so :func:`text`,
+:func:`number`, :func:`flag` and :func:`numbers` check what a caller sent, as NAOqi's C++ would.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+import qi
+
+from services.nao_bridge.simulator.scheduler import Scheduler
+
+T = TypeVar("T")
+
+
+class Recorder:
+    """Every call the simulated NAO received, in order: service, method, args, when, and its error."""
+
+    def __init__(self) -> None:
+        self._calls: list[dict[str, Any]] = []
+        self._lock = threading.Lock()
+        self._start = time.monotonic()
+
+    def record(self, service: str, method: str, args: tuple[Any, ...]) -> dict[str, Any]:
+        entry = {"service": service, "method": method, "args": [_plain(a) for a in args], "error": ""}
+        entry["t"] = time.monotonic() - self._start
+        with self._lock:
+            self._calls.append(entry)
+        return entry
+
+    def calls(self) -> list[dict[str, Any]]:
+        with self._lock:
+            return [dict(c) for c in self._calls]
+
+    def clear(self) -> None:
+        with self._lock:
+            self._calls.clear()
+
+
+@dataclass
+class Sim:
+    """The simulated robot's shared parts; ``scale`` multiplies every simulated duration."""
+
+    scale: float = 1.0
+    recorder: Recorder = field(default_factory=Recorder)
+    scheduler: Scheduler = field(default_factory=Scheduler)
+    lock: threading.RLock = field(default_factory=threading.RLock)
+
+    def later(self, seconds: float, value: object = None) -> tuple[qi.Promise, Callable[[], None]]:
+        """A promise kept after ``seconds`` of robot time, and the function that keeps it at once."""
+        promise = qi.Promise()
+        kept = threading.Event()
+
+        def keep() -> None:
+            if not kept.is_set():
+                kept.set()
+                promise.setValue(value)
+
+        self.scheduler.after(seconds * self.scale, keep)
+        return promise, keep
+
+
+def serve(sim: Sim, service: str, method: str, args: tuple[Any, ...], run: Callable[[], T]) -> T:
+    """Record the call, run it, and record its error (then raised to the caller, as NAOqi does)."""
+    entry = sim.recorder.record(service, method, args)
+    try:
+        return run()
+    except Exception as err:
+        entry["error"] = f"{type(err).__name__}: {err}"
+        raise
+
+
+def text(value: object, what: str) -> str:
+    if not isinstance(value, str):
+        raise TypeError(f"{what} must be a string, not {type(value).__name__}")
+    return value
+
+
+def number(value: object, what: str, low: float = -math.inf, high: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise TypeError(f"{what} must be a finite number, not {value!r}")
+    if not low <= value <= high:
+        raise ValueError(f"{what} {value!r} is outside {low:g}..{high:g}")
+    return float(value)
+
+
+def flag(value: object, what: str) -> bool:
+    if not isinstance(value, bool):
+        raise TypeError(f"{what} must be a bool, not {type(value).__name__}")
+    return value
+
+
+def numbers(value: object, what: str) -> list[float]:
+    """A number or a list of numbers, as a list (NAOqi takes either where one joint is meant)."""
+    items = value if isinstance(value, list | tuple) else [value]
+    return [number(v, what) for v in items]
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    return value

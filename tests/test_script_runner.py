@@ -1,0 +1,416 @@
+"""The script runner's timing semantics, priorities, cancel and reporting, on a fake driver and a manual clock."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable, Coroutine
+from typing import Any
+
+import pytest
+
+from shared.messages import Action, ActionEvent, ActionScript, Cancel, Event, Origin, ScriptEvent
+from shared.robot_limits import LimitError, Limits, Range
+from shared.script_runner import (
+    Done,
+    Driver,
+    DriverError,
+    ManualClock,
+    ScriptRunner,
+    Substitution,
+    settle,
+)
+
+ORIGIN = Origin(service="test", instance="t")
+WORD_S = 0.1  # the fake robot speaks a word in 100 ms
+MOTION_S = 0.5
+
+
+class FakeDriver:
+    """A robot on the manual clock: records (time, call) and completes speech and motion after their time."""
+
+    limits = Limits({"head.pitch": Range(-10, 10)})
+
+    def __init__(self, clock: ManualClock, actions: frozenset[str] | None = None) -> None:
+        self.clock = clock
+        self.actions = actions or frozenset({"SayText", "PointAt", "LookInDirection", "SetEyes", "TiltHead"})
+        self.substitutions: dict[str, Substitution] = {}
+        self.calls: list[tuple[float, str]] = []
+        self.speaking = 0  # how many utterances play at once: must never exceed 1
+        self.most_speaking = 0
+        self.fail: dict[str, str] = {}  # method → error on sending
+        self.hang: set[str] = set()  # methods whose completion never comes
+
+    def _record(self, call: str) -> None:
+        self.calls.append((round(self.clock.time(), 3), call))
+        method = call.split("(")[0]
+        if method in self.fail:
+            raise DriverError(self.fail[method])
+
+    async def _after(self, seconds: float, method: str) -> None:
+        if method in self.hang:
+            await asyncio.Event().wait()
+        await self.clock.sleep(seconds)
+
+    async def say_text(self, text: str) -> Done:
+        self._record(f"say_text({text})")
+        self.speaking += 1
+        self.most_speaking = max(self.most_speaking, self.speaking)
+
+        async def heard() -> None:
+            try:
+                await self._after(WORD_S * len(text.split()), "say_text")
+            finally:
+                self.speaking -= 1
+
+        return heard()
+
+    async def point_at(self, direction: str, arm: str) -> Done:
+        self._record(f"point_at({direction},{arm})")
+        return self._after(MOTION_S, "point_at")
+
+    async def look_in_direction(self, direction: str) -> Done:
+        self._record(f"look_in_direction({direction})")
+        return self._after(MOTION_S, "look_in_direction")
+
+    async def set_eyes(self, emotion: str) -> Done:
+        self._record(f"set_eyes({emotion})")
+        return self._after(0, "set_eyes")
+
+    async def tilt_head(self, side: str, amount: str) -> Done:
+        self._record(f"tilt_head({side},{amount})")
+        return self._after(MOTION_S, "tilt_head")
+
+    async def stop_speech(self) -> None:
+        self._record("stop_speech")
+
+    async def stop_motion(self) -> None:
+        self._record("stop_motion")
+
+
+def script(*actions: Action, priority: int = 0, id: str | None = None) -> ActionScript:
+    extra = {"id": id} if id else {}
+    return ActionScript(
+        origin=ORIGIN,
+        intent_id="i1",
+        robot="fake",
+        priority=priority,
+        intent="instruct",
+        description="test",
+        actionList=actions,
+        **extra,
+    )
+
+
+def say(text: str) -> Action:
+    return Action("SayText", (text,))
+
+
+def pause(ms: int) -> Action:
+    return Action("Pause", (ms,))
+
+
+LOOK = Action("LookInDirection", ("left",))
+POINT = Action("PointAt", ("downwards", "right"))
+
+
+class Bench:
+    """A runner on a fake driver and a manual clock, recording (time, event)."""
+
+    def __init__(self, **kw: Any) -> None:
+        self.clock = ManualClock()
+        self.driver = FakeDriver(self.clock, kw.pop("actions", None))
+        self.events: list[tuple[float, Event]] = []
+        self.runner = ScriptRunner(
+            self.driver,
+            robot="fake",
+            origin=ORIGIN,
+            emit=lambda e: self.events.append((round(self.clock.time(), 3), e)),
+            clock=self.clock,
+            **kw,
+        )
+
+    def actions(self, status: str | None = None) -> list[tuple[float, int, str]]:
+        return [
+            (t, e.index, e.status)
+            for t, e in self.events
+            if isinstance(e, ActionEvent) and status in (None, e.status)
+        ]
+
+    def scripts(self) -> list[tuple[float, str, str]]:
+        return [(t, e.script_id, e.status) for t, e in self.events if isinstance(e, ScriptEvent)]
+
+    def action_events(self) -> list[ActionEvent]:
+        return [e for _, e in self.events if isinstance(e, ActionEvent)]
+
+
+def run(test: Callable[[Bench], Coroutine[Any, Any, None]], **kw: Any) -> Bench:
+    async def main() -> Bench:
+        bench = Bench(**kw)
+        worker = asyncio.create_task(bench.runner.run())
+        try:
+            await test(bench)
+        finally:
+            await bench.runner.close()
+            await asyncio.wait_for(worker, 2)
+        return bench
+
+    return asyncio.run(main())
+
+
+# ---- timing ------------------------------------------------------------------------------------------
+def test_actions_start_in_order_without_waiting_and_pause_holds_back_what_follows() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say("one two"), LOOK, pause(300), POINT, id="s1"))
+        await b.clock.advance(5)
+
+    b = run(body)
+    assert b.driver.calls == [
+        (0, "say_text(one two)"),
+        (0, "look_in_direction(left)"),
+        (0.3, "point_at(downwards,right)"),
+    ]
+    assert b.actions() == [
+        (0, 0, "started"),
+        (0, 1, "started"),
+        (0, 2, "started"),
+        (0.2, 0, "completed"),
+        (0.3, 2, "completed"),
+        (0.3, 3, "started"),
+        (0.5, 1, "completed"),
+        (0.8, 3, "completed"),
+    ]
+    assert b.scripts() == [(0, "s1", "accepted"), (0, "s1", "started"), (0.8, "s1", "finished")]
+
+
+def test_speech_queues_behind_speech_and_the_rest_goes_on() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say("a b c"), say("d"), LOOK, id="s1"))
+        await b.clock.advance(5)
+
+    b = run(body)
+    assert b.driver.calls == [(0, "say_text(a b c)"), (0, "look_in_direction(left)"), (0.3, "say_text(d)")]
+    assert b.driver.most_speaking == 1
+    assert (0.3, 1, "started") in b.actions() and (0.4, 1, "completed") in b.actions()
+    assert b.scripts()[-1] == (0.5, "s1", "finished")  # the look ends last, at 0.5 s
+
+
+def test_speech_queue_keeps_order_across_a_pause() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say("a b c d e"), pause(100), say("f"), pause(100), say("g")))
+        await b.clock.advance(5)
+
+    b = run(body)
+    assert [c for c in b.driver.calls] == [
+        (0, "say_text(a b c d e)"),
+        (0.5, "say_text(f)"),
+        (0.6, "say_text(g)"),
+    ]
+    assert b.driver.most_speaking == 1
+
+
+# ---- priority, queue and cancel ----------------------------------------------------------------------
+def test_higher_priority_preempts_after_stopping_speech_and_motion() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say("a long thing to say"), LOOK, id="low"))
+        await b.clock.advance(0.1)
+        b.runner.submit(script(say("urgent"), priority=50, id="high"))
+        await b.clock.advance(5)
+
+    b = run(body)
+    calls = [c for _, c in b.driver.calls]
+    assert calls == [
+        "say_text(a long thing to say)",
+        "look_in_direction(left)",
+        "stop_speech",
+        "stop_motion",
+        "say_text(urgent)",
+    ]
+    assert b.scripts() == [
+        (0, "low", "accepted"),
+        (0, "low", "started"),
+        (0.1, "high", "accepted"),
+        (0.1, "low", "preempted"),
+        (0.1, "high", "started"),
+        (0.2, "high", "finished"),
+    ]
+    preempted = [e for _, e in b.events if isinstance(e, ScriptEvent) and e.status == "preempted"]
+    assert preempted[0].by == "high"
+    # nothing more is said about the preempted script's actions
+    assert not [e for e in b.action_events() if e.script_id == "low" and e.status == "completed"]
+
+
+def test_equal_priority_queues_and_runs_after() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say("a b"), id="first"))
+        b.runner.submit(script(say("c"), id="second"))
+        await b.clock.advance(5)
+
+    b = run(body)
+    assert b.driver.calls == [(0, "say_text(a b)"), (0.2, "say_text(c)")]
+    assert [s for s in b.scripts() if s[2] in ("started", "finished")] == [
+        (0, "first", "started"),
+        (0.2, "first", "finished"),
+        (0.2, "second", "started"),
+        (0.3, "second", "finished"),
+    ]
+
+
+def test_queue_is_bounded_and_reports_what_it_drops() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say("a"), id="running"))
+        await settle()
+        for n in range(3):
+            b.runner.submit(script(say("b"), id=f"q{n}"))
+        await b.clock.advance(5)
+
+    b = run(body, queue_size=2)
+    failed = [e for _, e in b.events if isinstance(e, ScriptEvent) and e.status == "failed"]
+    assert [(e.script_id, e.error) for e in failed] == [("q2", "dropped: the queue of 2 scripts is full")]
+    assert ("q1", "finished") in [(s, st) for _, s, st in b.scripts()]
+
+
+def test_higher_priority_waiting_jumps_the_queue() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say("a"), priority=50, id="running"))
+        await settle()
+        b.runner.submit(script(say("b"), priority=10, id="low"))
+        b.runner.submit(script(say("c"), priority=40, id="mid"))
+        await b.clock.advance(5)
+
+    b = run(body)
+    assert [s for _, s, st in b.scripts() if st == "started"] == ["running", "mid", "low"]
+
+
+def test_cancel_stops_the_running_script_now() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say("a b c d"), POINT, id="s1"))
+        await b.clock.advance(0.1)
+        b.runner.cancel(Cancel(origin=ORIGIN, robot="fake", script_id="s1", id="c1"))
+        await b.clock.advance(5)
+
+    b = run(body)
+    assert [c for _, c in b.driver.calls][-2:] == ["stop_speech", "stop_motion"]
+    assert b.scripts()[-1] == (0.1, "s1", "cancelled")
+    assert [e for _, e in b.events if isinstance(e, ScriptEvent)][-1].by == "c1"
+
+
+def test_cancel_of_a_queued_script_leaves_the_running_one() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say("a"), id="s1"))
+        b.runner.submit(script(say("b"), id="s2"))
+        await settle()
+        b.runner.cancel(Cancel(origin=ORIGIN, robot="fake", script_id="s2", id="c1"))
+        await b.clock.advance(5)
+
+    b = run(body)
+    assert (0, "s2", "cancelled") in b.scripts() and (0.1, "s1", "finished") in b.scripts()
+    assert "stop_speech" not in [c for _, c in b.driver.calls]
+
+
+def test_cancel_everything_when_idle_still_stops_the_robot() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.cancel(Cancel(origin=ORIGIN, robot="fake", id="c1"))
+        await settle()
+
+    b = run(body)
+    assert [c for _, c in b.driver.calls][:2] == ["stop_speech", "stop_motion"]
+
+
+# ---- reporting ---------------------------------------------------------------------------------------
+def test_unsupported_actions_are_skipped_and_substitutes_reported() -> None:
+    async def body(b: Bench) -> None:
+        b.driver.substitutions["TiltHead"] = Substitution(
+            "looks up to the side instead",
+            lambda a: (Action("LookInDirection", (f"upper{a.args[0].title()}",)),),
+        )
+        b.runner.submit(script(Action("SetEyes", ("happy",)), Action("TiltHead", ("left", "small")), id="s1"))
+        await b.clock.advance(5)
+
+    b = run(body, actions=frozenset({"SayText", "LookInDirection"}))
+    events = b.action_events()
+    assert (events[0].index, events[0].status, events[0].reason) == (
+        0,
+        "skipped",
+        "unsupported: fake cannot SetEyes",
+    )
+    sub = [e for e in events if e.status == "substituted"][0]
+    assert sub.index == 1 and sub.substitute == (Action("LookInDirection", ("upperLeft",)),)
+    assert (0.5, 1, "completed") in b.actions()
+    assert b.driver.calls == [(0, "look_in_direction(upperLeft)")]
+    assert b.scripts()[-1][2] == "finished"
+    assert b.runner.capabilities().substitutes == {"TiltHead": "looks up to the side instead"}
+    assert b.runner.capabilities().actions == ("LookInDirection", "Pause", "SayText")
+
+
+def test_bad_arguments_and_driver_errors_fail_the_action_and_the_script_goes_on() -> None:
+    async def body(b: Bench) -> None:
+        b.driver.fail["point_at"] = "POST arms/set: HTTP 500 (boom)"
+        actions = (
+            Action("LookInDirection", ("sideways",)),
+            Action("Pause", (20_000,)),
+            Action("Dance", ()),
+            POINT,
+            say("still here"),
+        )
+        b.runner.submit(script(*actions, id="s1"))
+        await b.clock.advance(5)
+
+    b = run(body)
+    by_index = {(e.index, e.status): e for e in b.action_events()}
+    assert "not one of" in by_index[0, "failed"].error
+    assert "0..10000" in by_index[1, "failed"].error
+    assert by_index[2, "skipped"].reason == "Dance is not an ontology action"
+    assert by_index[3, "failed"].error == "POST arms/set: HTTP 500 (boom)"
+    assert (4, "completed") in by_index
+    last = [e for _, e in b.events if isinstance(e, ScriptEvent)][-1]
+    assert last.status == "failed" and "action 3 (PointAt): POST arms/set: HTTP 500" in last.error
+
+
+def test_a_completion_that_never_comes_fails_after_the_timeout() -> None:
+    async def body(b: Bench) -> None:
+        b.driver.hang.add("look_in_direction")
+        b.runner.submit(script(LOOK, id="s1"))
+        await b.clock.advance(11)
+
+    b = run(body, action_timeout=10)
+    failed = [e for e in b.action_events() if e.status == "failed"]
+    assert failed and "no completion reported within 10 s" in failed[0].error
+    assert (10, "s1", "failed") in b.scripts()
+
+
+def test_speech_that_fails_to_send_does_not_block_later_speech() -> None:
+    async def body(b: Bench) -> None:
+        b.driver.fail["say_text"] = "POST tts/speak: HTTP 503"
+        b.runner.submit(script(say("a"), say("b"), id="s1"))
+        await b.clock.advance(5)
+
+    b = run(body)
+    assert [(i, s) for _, i, s in b.actions()] == [(0, "failed"), (1, "failed")]
+    assert b.scripts()[-1][2] == "failed"
+
+
+def test_close_cancels_what_runs() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say("a b c d e f"), id="s1"))
+        await b.clock.advance(0.1)
+
+    b = run(body)
+    assert b.scripts()[-1] == (0.1, "s1", "cancelled")
+
+
+def test_the_fake_driver_satisfies_the_protocol_and_limits_are_required() -> None:
+    clock = ManualClock()
+    assert isinstance(FakeDriver(clock), Driver)
+    no_limits = FakeDriver(clock)
+    no_limits.limits = None  # type: ignore[assignment]
+    with pytest.raises(TypeError):
+        ScriptRunner(no_limits, robot="fake", origin=ORIGIN, emit=print)
+
+
+def test_limits_clamp_and_refuse_undeclared_names() -> None:
+    limits = Limits({"head.pitch": Range(-40, 26, "deg")})
+    assert limits.clamp("head.pitch", -55) == -40 and limits.clamp("head.pitch", 3) == 3
+    with pytest.raises(LimitError):
+        limits.clamp("head.yaw", 0)
+    with pytest.raises(LimitError):
+        limits.clamp("head.pitch", float("nan"))
