@@ -464,13 +464,22 @@ class ScriptRunner:
         if substitution is None:
             report.emit("skipped", reason=f"unsupported: {self.robot} cannot {action.name}")
             return ()
-        calls = tuple(substitution.replace(action))
-        bad = [c for c in calls if c.name not in self.driver.actions or _problem(c, self._specs[c.name])]
+        try:
+            calls = tuple(substitution.replace(action))
+        except Exception as err:  # a driver's substitution bug fails this action, not the script
+            report.failed(f"substitute for {action.name} raised {_describe(err)}")
+            return ()
+        bad = [c for c in calls if not self._performs(c)]
         if not calls or bad:
             report.failed(f"bad substitute for {action.name}: {bad or 'none'}")
             return ()
         report.emit("substituted", substitute=calls)
         return calls
+
+    def _performs(self, call: Action) -> bool:
+        """Whether the driver performs ``call`` itself, with arguments the ontology allows."""
+        supported = call.name in self.driver.actions and call.name in METHODS
+        return supported and not _problem(call, self._specs[call.name])
 
     async def _start(self, run: _Run, report: _Report, calls: Sequence[Action]) -> None:
         """Send ``calls`` in order (speech through the queue) and watch for their completion."""

@@ -522,6 +522,8 @@ LATE = """
   (:task serve :parameters ())
   (:task fill :parameters (?c - cup))
   (:task prepare :parameters ())
+  (:task idle :parameters ())
+  (:method nothing :parameters () :task (idle) :subtasks (and))
   (:method serve-one :parameters (?c - cup ?p - place) :task (serve)
     :ordered-subtasks (and (prepare) (fill ?c) (bring ?c ?p)))
   (:method prepare :parameters () :task (prepare) :ordered-subtasks (and (tidy)))
@@ -596,3 +598,16 @@ def test_a_failed_search_node_is_not_searched_again():
     assert r.status is Status.NO_PLAN
     assert "repeats of failed search nodes" in r.reason
     assert r.seconds < 10
+
+
+def test_late_bindings_of_a_method_after_an_empty_one_stay_its_own():
+    # `idle` decomposes into nothing, so it takes no child ids; `serve` right after it binds late.
+    r = solve(
+        LATE,
+        problem(
+            "c1 c2 - cup shelf - place", ":ordered-subtasks (and (idle) (serve))", "(clean c2) (at c2 shelf)"
+        ),
+    )
+    assert r.plan is not None
+    by_method = {d.method: d.bindings for d in r.plan.decompositions}
+    assert by_method["nothing"] == {} and by_method["serve-one"] == {"?c": "c2", "?p": "shelf"}

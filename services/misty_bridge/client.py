@@ -180,8 +180,9 @@ class MistyClient:
         yaw: float | None = None,
         duration: float | None = None,
         velocity: float | None = None,
-    ) -> None:
-        """Move the head (degrees) over ``duration`` s or at ``velocity`` %: exactly one of them."""
+    ) -> float | None:
+        """Move the head (degrees) over ``duration`` s or at ``velocity`` %: exactly one of them. The
+        duration sent (after clamping), the time the move takes."""
         if (duration is None) == (velocity is None):
             raise ValueError("give exactly one of duration or velocity")
         body: dict[str, Any] = {"Units": "degrees"}
@@ -193,6 +194,7 @@ class MistyClient:
         else:
             body["Velocity"] = self.limits.clamp("velocity", velocity)  # type: ignore[arg-type]
         await self.call("head", body)
+        return body.get("Duration")
 
     async def move_arm(self, arm: str, position: float, *, velocity: float | None = None) -> None:
         """Move one arm (``left``/``right``/``both``, the robot's own) to ``position`` degrees."""
@@ -202,14 +204,16 @@ class MistyClient:
             body["Velocity"] = self.limits.clamp("velocity", velocity)
         await self.call("arms", body)
 
-    async def move_arms(self, *, left: float | None, right: float | None, duration: float) -> None:
-        """Move both arms (degrees) over ``duration`` s; None leaves an arm where it is."""
+    async def move_arms(self, *, left: float | None, right: float | None, duration: float) -> float:
+        """Move both arms (degrees) over ``duration`` s; None leaves an arm where it is. The duration
+        sent (after clamping)."""
         body: dict[str, Any] = {"Units": "degrees", "Duration": self.limits.clamp("arm.duration", duration)}
         if left is not None:
             body["LeftArmPosition"] = self.limits.clamp("arm.position", left)
         if right is not None:
             body["RightArmPosition"] = self.limits.clamp("arm.position", right)
         await self.call("arms/set", body)
+        return body["Duration"]
 
     async def display_image(self, file_name: str, *, alpha: float = 1.0) -> None:
         await self.call(
@@ -231,7 +235,9 @@ class MistyClient:
     async def _keep_events(self) -> None:
         """Keep one subscribed event stream, reconnecting with backoff whenever it drops."""
         attempt = 0
-        async with aiohttp.ClientSession() as session:
+        # no overall limit (the stream lives for hours), but a robot that does not answer is given up on
+        timeout = aiohttp.ClientTimeout(total=None, connect=self.timeout, sock_connect=self.timeout)
+        async with aiohttp.ClientSession(timeout=timeout) as session:
             while not self._closing:
                 try:
                     attempt = await self._stream(session, attempt)

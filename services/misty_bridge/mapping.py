@@ -17,7 +17,9 @@ table does not. Angles are degrees (Misty: pitch −40 up … 26 down, roll −4
 
 The look, tilt and eye values are the original system's (its Misty skill), with the frame fixed; its
 mapping had no image for ``terrified``. Head and arm commands always carry every axis (the last commanded
-pose for the others), so no firmware has to guess what a missing axis means.
+pose for the others), so no firmware has to guess what a missing axis means. A head command sent while
+the head still moves takes over from it on the robot; each still reports ``completed`` after its own
+``Duration`` (Misty has no motion-complete event).
 """
 
 from __future__ import annotations
@@ -141,9 +143,9 @@ class MistyDriver:
 
     async def point_at(self, direction: str, arm: str) -> Done:
         pose = point(self.arms, direction, arm)
-        await self.client.move_arms(left=pose.left, right=pose.right, duration=self.timing.point)
+        seconds = await self.client.move_arms(left=pose.left, right=pose.right, duration=self.timing.point)
         self.arms = pose
-        return asyncio.sleep(self.timing.point)
+        return asyncio.sleep(seconds)
 
     async def set_eyes(self, emotion: str) -> Done:
         await self.client.display_image(eyes(emotion))
@@ -156,6 +158,6 @@ class MistyDriver:
         await self.client.halt()
 
     async def _move_head(self, pose: HeadPose, seconds: float) -> Done:
-        await self.client.move_head(pitch=pose.pitch, roll=pose.roll, yaw=pose.yaw, duration=seconds)
+        sent = await self.client.move_head(pitch=pose.pitch, roll=pose.roll, yaw=pose.yaw, duration=seconds)
         self.head = pose
-        return asyncio.sleep(seconds)
+        return asyncio.sleep(sent or seconds)  # no completion event: the move takes its Duration

@@ -104,8 +104,8 @@ class MistyBridge:
 
     # ---- lifecycle ---------------------------------------------------------------------------------
     def run(self) -> None:
-        self.start()
         try:
+            self.start()
             self.bus.serve()
         finally:
             self.stop()

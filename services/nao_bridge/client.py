@@ -66,12 +66,11 @@ class Calls(Protocol):
     def has(self, service: str) -> bool: ...
 
 
-@dataclass(slots=True)
+@dataclass(eq=False, slots=True)
 class Link:
-    """One live session and the proxies of its services; ``number`` tells sessions apart."""
+    """One live session and the proxies of its services."""
 
     url: str
-    number: int
     session: Any
     proxies: dict[str, Any]
 
@@ -101,12 +100,10 @@ class NaoClient:
         backoff: Backoff = Backoff(),
         on_connect: Callable[[Calls], object] | None = None,
     ) -> None:
-        qi.logging.setLevel(
-            qi.logging.ERROR
-        )  # qi warns on stderr that no qi.Application exists: none is needed
+        # qi warns on stderr that no qi.Application exists: none is needed, and errors still show.
+        qi.logging.setLevel(qi.logging.ERROR)
         self.url, self.backoff, self.on_connect = url, backoff, on_connect
         self._link: Link | None = None
-        self._sessions = 0
         self._lock = threading.Lock()
         self._change = threading.Condition(self._lock)
         self._lost = threading.Event()
@@ -181,12 +178,8 @@ class NaoClient:
             session.connect(self.url)
             proxies = {name: session.service(name) for name in REQUIRED}
             proxies |= {name: session.service(name) for name in OPTIONAL if _offers(session, name)}
-            with self._lock:
-                self._sessions += 1
-                link = Link(self.url, self._sessions, session, proxies)
+            link = Link(self.url, session, proxies)
             session.disconnected.connect(lambda _reason: self._on_lost(link))
-            if not session.isConnected():
-                raise NaoUnavailable("the session closed while connecting")
             if self.on_connect is not None:  # before anyone else may call through the session
                 self.on_connect(link)
         except Exception:
@@ -195,13 +188,18 @@ class NaoClient:
         with self._change:
             self._link = link
             self._change.notify_all()
+        if not session.isConnected():  # lost before it was installed: _on_lost ignored it
+            self._lost.set()
+            return
         log.info("connected to NAO", url=self.url, services=sorted(proxies))
 
     def _on_lost(self, link: Link) -> None:
-        # On a qi thread: only flag it; the keeper closes the session and reconnects.
+        # On a qi thread: only flag it; the keeper closes the session and reconnects. A session the
+        # keeper dropped itself reports its loss late: that must not take down its successor.
         with self._lock:
-            if self._link is link:
-                self._link = None
+            if self._link is not link:
+                return
+            self._link = None
         self._lost.set()
 
     def _drop(self) -> None:

@@ -180,9 +180,11 @@ def tilt_substitute(action: Action) -> Sequence[Action]:
 def _pointing(side: str, pitch: float, roll: float) -> dict[str, float]:
     """A straight arm with an open hand; ``side`` is ``L`` or ``R``; roll is the same for both arms."""
     elbow = -2.0 if side == "L" else 2.0  # the straightest each elbow goes
+    # An arm points across the body only as far as it reaches (18°): by design, so no clamp warning.
+    reach = LIMITS[f"{side}ShoulderRoll"].clamp(math.radians(roll))
     return {
         f"{side}ShoulderPitch": math.radians(pitch),
-        f"{side}ShoulderRoll": math.radians(roll),
+        f"{side}ShoulderRoll": reach,
         f"{side}ElbowYaw": 0.0,
         f"{side}ElbowRoll": math.radians(elbow),
         f"{side}WristYaw": 0.0,

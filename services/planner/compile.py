@@ -42,6 +42,7 @@ from services.planner.model import (
 from services.planner.state import State
 from services.planner.universe import ROOT, Universe
 
+_RANK = {"eq": 0, "neq": 0, "pos": 1, "neg": 2, "test": 3}  # the order checks are emitted in
 # CPython refuses more than 20 nested blocks; deeper joins continue in a helper function.
 _MAX_LOOPS = 16
 
@@ -266,10 +267,12 @@ class CodeGen:
             if body.loops >= _MAX_LOOPS:
                 self._split(body, todo, env, match)
                 return
-            lit = self._next_check(todo, env)
-            if lit is not None:
-                todo.remove(lit)
-                self._emit_check(body, lit, env)
+            ready = self._checks(todo, env)
+            if ready:
+                for lit in ready:
+                    self._emit_check(body, lit, env)
+                done = {id(lit) for lit in ready}
+                todo = [lit for lit in todo if id(lit) not in done]
                 continue
             lit = self._next_binder(todo, env)
             if lit is not None:
@@ -284,13 +287,19 @@ class CodeGen:
         self._finish(body, env, match)
 
     def _finish(self, body: _Body, env: Env, match: Match) -> None:
-        for atom in match.soft:
+        soft = [a for a in match.soft if all(v in env or v in match.want for v in a.args if is_var(v))]
+        while True:
+            # Like the join, most-bound first: the preference that says most about what is known.
+            open_ = [a for a in soft if any(is_var(v) and v not in env for v in a.args)]
+            if not open_:
+                break
+            atom = max(open_, key=lambda a: sum(1 for v in a.args if not is_var(v) or v in env))
+            soft.remove(atom)
+            if body.loops >= _MAX_LOOPS:
+                self._split(body, [], env, match)
+                return
             missing = [v for v in dict.fromkeys(a for a in atom.args if is_var(a)) if v not in env]
-            if missing and all(v in env or v in match.want for v in atom.args if is_var(v)):
-                if body.loops >= _MAX_LOOPS:
-                    self._split(body, [], env, match)
-                    return
-                self._prefer(body, atom, missing, env, match)
+            self._prefer(body, atom, missing, env, match)
         for var in match.want:
             if var not in env:
                 if body.loops >= _MAX_LOOPS:
@@ -300,11 +309,12 @@ class CodeGen:
         match.finish(body, env)
 
     @staticmethod
-    def _next_check(todo: list[Lit], env: Env) -> Lit | None:
-        """A conjunct whose variables are all bound, cheapest kind first."""
-        rank = {"eq": 0, "neq": 0, "pos": 1, "neg": 2, "test": 3}
-        ready = [lit for lit in todo if lit.vars <= env.keys()]
-        return min(ready, key=lambda lit: rank[lit.kind]) if ready else None
+    def _checks(todo: list[Lit], env: Env) -> list[Lit]:
+        """The conjuncts whose variables are all bound, cheapest kind first (checks bind nothing, so
+        emitting them together is the same as one at a time)."""
+        bound = env.keys()
+        ready = [lit for lit in todo if lit.vars <= bound]
+        return sorted(ready, key=lambda lit: _RANK[lit.kind])
 
     @staticmethod
     def _next_binder(todo: list[Lit], env: Env) -> Lit | None:

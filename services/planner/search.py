@@ -342,11 +342,13 @@ def _shuffled(rng: random.Random) -> Alternatives:
 def _protecting(alternatives: Alternatives, prog: Program, goal: Formula) -> Alternatives:
     """Alternatives reordered so that those whose subtasks (or anything below them) may delete more goal
     facts that hold now come later (a stable reorder: nothing is dropped, ties keep their order)."""
-    protect: dict[str, set[tuple[str, ...]]] = {}
+    goal_facts: set[tuple[str, ...]] = set()
+    preds: set[str] = set()
     for lit in conjuncts(goal):
         if lit.kind == "pos" and not lit.vars:
-            protect.setdefault(lit.formula.predicate, set()).add(lit.formula.args)  # type: ignore[union-attr]
-    guarded = {t for t in prog.tasks.values() if any(p in protect for m in t.methods for p, _ in m.deletes)}
+            goal_facts.add(lit.formula.args)  # type: ignore[union-attr]
+            preds.add(lit.formula.predicate)  # type: ignore[union-attr]
+    guarded = {t for t in prog.tasks.values() if any(p in preds for m in t.methods for p, _ in m.deletes)}
     if not guarded:
         return alternatives
     relations = prog.state.relations
@@ -355,20 +357,15 @@ def _protecting(alternatives: Alternatives, prog: Program, goal: Formula) -> Alt
         method, b = alt
         n = 0
         for pred, template in method.deletes:
-            goals = protect.get(pred)
-            if not goals:
+            if pred not in preds:
                 continue
             # None: bound below the method (or a late binding not made yet), so any value
             pattern = [None if t is None else (b[t] if t.__class__ is int else t[0]) for t in template]  # type: ignore[index]
-            facts = relations[pred].facts
-            if None not in pattern:
-                n += tuple(pattern) in goals and tuple(pattern) in facts
-            else:
-                n += sum(
-                    1
-                    for g in goals
-                    if g in facts and all(p is None or p == v for p, v in zip(pattern, g, strict=True))
-                )
+            if None in pattern:
+                continue  # partly unknown: it might delete any of many facts, which says little
+            fact = tuple(pattern)
+            if fact in goal_facts and fact in relations[pred].facts:
+                n += 1
         return n
 
     def reordered(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
@@ -446,9 +443,7 @@ def _total_order(
                     task, args, ctx = item[1], item[2], item[4]
                     depth = ctx[4] + 1 if ctx is not None else 1
                     h = trail[-1][2] if trail else 0
-                    after = rest
-                    while after is not None and after[0][0] == _END:
-                        after = after[1]
+                    after = rest[0][2] if rest is not None and rest[0][0] == _END else rest
                     node = (task, args, h, id(after))
                     if max_depth and depth > max_depth:
                         run.bounded += 1
@@ -529,7 +524,8 @@ def _total_order(
                     key = here[:3]
                     open_[key] = open_.get(key, 0) + 1
                     opened.append((key, 1))
-                    rest = ((_END, key, None, -1, None), rest)
+                    skip = rest[0][2] if rest is not None and rest[0][0] == _END else rest
+                    rest = ((_END, key, skip, -1, None), rest)
                 agenda = method.expand(b, rest, base, here)
                 break
             else:
@@ -540,7 +536,9 @@ def _total_order(
         run.expansions += expansions
 
 
-_END = 3  # agenda item closing a recursive task's decomposition: ``(_END, key, None, -1, None)``
+# Agenda item closing a recursive task's decomposition: ``(_END, key, next, -1, None)`` where ``next``
+# is the first item after it that is not an END (the continuation, found in O(1) however deep).
+_END = 3
 _MAX_FAILED = 2_000_000  # failed search nodes remembered at most (then forgotten all at once)
 
 

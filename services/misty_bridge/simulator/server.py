@@ -37,7 +37,43 @@ CHARS_PER_SECOND: Final = 15.0
 COMMAND_VERSION: Final = "sim-1"
 HEAD: Final = {"pitch": (-40.0, 26.0), "roll": (-40.0, 40.0), "yaw": (-81.0, 81.0)}
 ARM: Final = (-29.0, 90.0)
-BUILT_IN_EMOTIONS: Final = ["Admiration", "Aggressiveness", "Amazement", "Anger", "ApprehensionConcerned", "Contempt", "Disgust", "Disoriented", "EcstacyHilarious", "EcstacyStarryEyed", "Fear", "Grief", "Joy", "Joy2", "JoyGoofy", "JoyGoofy2", "JoyGoofy3", "Love", "Rage", "Rage2", "Rage3", "Rage4", "RemorseShame", "Sadness", "Surprise", "Terror", "Terror2", "TerrorLeft", "TerrorRight", "DefaultContent", "ContentLeft", "ContentRight", "Sleeping", "SleepingZZZ", "Sleepy"]
+BUILT_IN_EMOTIONS: Final = [
+    "Admiration",
+    "Aggressiveness",
+    "Amazement",
+    "Anger",
+    "ApprehensionConcerned",
+    "Contempt",
+    "Disgust",
+    "Disoriented",
+    "EcstacyHilarious",
+    "EcstacyStarryEyed",
+    "Fear",
+    "Grief",
+    "Joy",
+    "Joy2",
+    "JoyGoofy",
+    "JoyGoofy2",
+    "JoyGoofy3",
+    "Love",
+    "Rage",
+    "Rage2",
+    "Rage3",
+    "Rage4",
+    "RemorseShame",
+    "Sadness",
+    "Surprise",
+    "Terror",
+    "Terror2",
+    "TerrorLeft",
+    "TerrorRight",
+    "DefaultContent",
+    "ContentLeft",
+    "ContentRight",
+    "Sleeping",
+    "SleepingZZZ",
+    "Sleepy",
+]
 IMAGES: Final = frozenset(f"e_{name}.jpg" for name in BUILT_IN_EMOTIONS)
 TRANSITIONS: Final = ("Blink", "Breathe", "TransitOnce")
 EVENT_TYPES: Final = frozenset({"TextToSpeechComplete"})

@@ -57,18 +57,11 @@ class Sim:
     scheduler: Scheduler = field(default_factory=Scheduler)
     lock: threading.RLock = field(default_factory=threading.RLock)
 
-    def later(self, seconds: float, value: object = None) -> tuple[qi.Promise, Callable[[], None]]:
-        """A promise kept after ``seconds`` of robot time, and the function that keeps it at once."""
+    def later(self, seconds: float, value: object = None) -> qi.Future:
+        """A future that gets ``value`` after ``seconds`` of robot time (no qi thread waits meanwhile)."""
         promise = qi.Promise()
-        kept = threading.Event()
-
-        def keep() -> None:
-            if not kept.is_set():
-                kept.set()
-                promise.setValue(value)
-
-        self.scheduler.after(seconds * self.scale, keep)
-        return promise, keep
+        self.scheduler.after(seconds * self.scale, lambda: promise.setValue(value))
+        return promise.future()
 
 
 def serve(sim: Sim, service: str, method: str, args: tuple[Any, ...], run: Callable[[], T]) -> T:

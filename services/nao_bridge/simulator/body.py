@@ -67,16 +67,7 @@ class Track:
     task: Task
 
     def at(self, now: float) -> float:
-        elapsed, (t0, a0) = now - self.start, (0.0, self.origin)
-        for t1, a1 in self.keys:
-            if elapsed < t1:
-                return a0 + (a1 - a0) * (elapsed - t0) / (t1 - t0)
-            t0, a0 = t1, a1
-        return a0
-
-    @property
-    def end(self) -> float:
-        return self.keys[-1][0]
+        return position(self.origin, self.keys, now - self.start)
 
 
 @dataclass
@@ -146,9 +137,8 @@ class Body:
 
     def _future_yaw(self, keys: dict[str, list[tuple[float, float]]], now: float, seconds: float) -> float:
         """Where the head's yaw will be ``seconds`` into a command (its own yaw track, if it has one)."""
-        if "HeadYaw" not in keys:
-            return self.angle("HeadYaw", now)
-        return Track(now, self.angle("HeadYaw", now), keys["HeadYaw"], Task(0, "", set())).at(now + seconds)
+        yaw = self.angle("HeadYaw", now)
+        return position(yaw, keys["HeadYaw"], seconds) if "HeadYaw" in keys else yaw
 
     def _take(self, joint: str, now: float) -> None:
         """Take ``joint`` from the task moving it; a task left with nothing to move ends."""
@@ -176,6 +166,16 @@ class Body:
         if task.timer is not None:
             task.timer.cancel()
         return True
+
+
+def position(origin: float, keys: list[tuple[float, float]], elapsed: float) -> float:
+    """Where a joint that started at ``origin`` is ``elapsed`` s into ``keys`` (linear between keyframes)."""
+    t0, a0 = 0.0, origin
+    for t1, a1 in keys:
+        if elapsed < t1:
+            return a0 + (a1 - a0) * (elapsed - t0) / (t1 - t0)
+        t0, a0 = t1, a1
+    return a0
 
 
 def _listed(names: str | list[object] | tuple[object, ...]) -> list[object]:

@@ -41,8 +41,7 @@ class Lights:
         with self.sim.lock:  # the target colour is set at once; the future says when it is reached
             for name in groups:
                 self.colours[name] = (0.0, 0.0, rgb[2]) if name == "EarLeds" else rgb
-        promise, _ = self.sim.later(seconds)
-        return promise.future()
+        return self.sim.later(seconds)
 
     def reset(self, group: str) -> None:
         groups = self._groups(group)

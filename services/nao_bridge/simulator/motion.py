@@ -15,7 +15,7 @@ import qi
 
 from services.nao_bridge.joints import JOINTS
 from services.nao_bridge.simulator.base import Sim, flag, number, numbers, serve, text
-from services.nao_bridge.simulator.body import POSE, Body, speed_seconds
+from services.nao_bridge.simulator.body import POSE, Body, Task, speed_seconds
 
 NAME = "ALMotion"
 POSTURE = "ALRobotPosture"
@@ -79,8 +79,7 @@ class Motions:
     def wake_up(self) -> qi.Future:
         with self.sim.lock:
             self.body.stiffness.update(dict.fromkeys(JOINTS, 1.0))
-            promise, _ = self.sim.later(WAKE_S)
-            return promise.future()
+            return self.sim.later(WAKE_S)
 
     def rest(self) -> qi.Future:
         future = self.pose("rest", 1.0)
@@ -116,7 +115,8 @@ class Motions:
         return future.andThen(lambda _: True)
 
     @staticmethod
-    def _blocking(task: Any) -> qi.Future:
+    def _blocking(task: Task) -> qi.Future:
+        assert task.promise is not None, "a blocking motion has a promise"
         return task.promise.future()
 
 

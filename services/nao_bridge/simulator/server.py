@@ -109,9 +109,8 @@ class SimulatedNao:
     def __init__(self, url: str = "tcp://127.0.0.1:0", *, scale: float = 1.0) -> None:
         if scale <= 0:
             raise ValueError("scale must be positive")
-        qi.logging.setLevel(
-            qi.logging.ERROR
-        )  # qi warns on stderr that no qi.Application exists: none is needed
+        # qi warns on stderr that no qi.Application exists: none is needed, and errors still show.
+        qi.logging.setLevel(qi.logging.ERROR)
         self.sim = Sim(scale)
         self.memory = Store()
         self.voice = Voice(self.sim, self.memory)

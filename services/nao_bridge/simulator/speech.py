@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import itertools
 import re
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Final
 
@@ -47,7 +46,6 @@ class _Utterance:
     id: int
     text: str
     promise: qi.Promise
-    keep: Callable[[], None] | None = None
 
 
 class Voice:
@@ -74,8 +72,9 @@ class Voice:
         with self.sim.lock:
             stopped = ([self.speaking] if self.speaking else []) + self.queue
             self.speaking, self.queue = None, []
-        for utterance in stopped:
+        if stopped:
             self.memory.raise_event(f"{NAME}/TextInterrupted", True)
+        for utterance in stopped:
             self._status(utterance, "interrupted")
             utterance.promise.setValue(None)
 
@@ -94,10 +93,13 @@ class Voice:
         with self.sim.lock:
             if self.speaking is not utterance:  # stopped before it ended
                 return
-            self._next()
-        self.memory.raise_event(f"{NAME}/TextDone", True)
+            self.speaking = None
+        self.memory.raise_event(f"{NAME}/TextDone", True)  # before the next text starts, as on NAO
         self._status(utterance, "done")
         utterance.promise.setValue(None)
+        with self.sim.lock:
+            if self.speaking is None:  # (a say that came meanwhile may have started already)
+                self._next()
 
     def _status(self, utterance: _Utterance, status: str) -> None:
         self.memory.raise_event(f"{NAME}/Status", [utterance.id, status])

@@ -1,0 +1,582 @@
+"""The Misty bridge against the simulated Misty over real sockets: mapping, stops, faults, limits, the service."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import httpx
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from services.misty_bridge.client import MISTY_LIMITS, MistyClient, MistyError, Retry
+from services.misty_bridge.mapping import EYES, LOOK, POINT, TILT, MistyDriver, Timing
+from services.misty_bridge.simulator import server
+from services.misty_bridge.simulator.server import MistySim
+from shared import ontology as onto
+from shared.bus import Bus, RawSample
+from shared.messages import (
+    Action,
+    ActionEvent,
+    ActionScript,
+    Cancel,
+    Capabilities,
+    Error,
+    Event,
+    Origin,
+    ScriptEvent,
+)
+from shared.robot_limits import Limits, Range
+from shared.script_runner import ScriptRunner
+from shared.testing import ROOT, run_service, start_router
+
+ORIGIN = Origin(service="test", instance="t")
+FAST = Timing(look=0.1, tilt=0.1, point=0.1)  # Misty's shortest Duration (see MISTY_LIMITS)
+ONTOLOGY = onto.load()
+
+
+def values(vocabulary: str) -> list[str]:
+    return [str(v.value) for v in ONTOLOGY.symbols(vocabulary).values()]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def script(*actions: Action, priority: int = 0, id: str = "s1") -> ActionScript:
+    return ActionScript(
+        id=id,
+        origin=ORIGIN,
+        intent_id="i1",
+        robot="misty",
+        priority=priority,
+        intent="instruct",
+        description="test",
+        actionList=actions,
+    )
+
+
+@dataclass
+class Rig:
+    """A simulated Misty on a free port, and a runner driving it through the real client."""
+
+    sim: MistySim
+    url: str
+    client: MistyClient
+    runner: ScriptRunner
+    events: list[Event] = field(default_factory=list)
+
+    async def calls(self, since: int = 0) -> list[dict[str, Any]]:
+        """What the simulator recorded, read over HTTP as the console would."""
+        async with httpx.AsyncClient() as http:
+            return (await http.get(f"{self.url}/sim/calls", params={"since": since})).json()
+
+    async def fault(self, **fault: Any) -> None:
+        async with httpx.AsyncClient() as http:
+            (await http.post(f"{self.url}/sim/faults", json=fault)).raise_for_status()
+
+    def status(self, script_id: str) -> str | None:
+        done = ("finished", "failed", "cancelled", "preempted")
+        found = [e.status for e in self.events if isinstance(e, ScriptEvent) and e.script_id == script_id]
+        return next((s for s in reversed(found) if s in done), None)
+
+    async def until(self, check: Callable[[], object], timeout: float = 5.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not check():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out; events: {self.events}")
+            await asyncio.sleep(0.01)
+
+    async def run(self, s: ActionScript, timeout: float = 5.0) -> str:
+        self.runner.submit(s)
+        await self.until(lambda: self.status(s.id), timeout)
+        return str(self.status(s.id))
+
+    def actions(self, script_id: str = "s1") -> list[ActionEvent]:
+        return [e for e in self.events if isinstance(e, ActionEvent) and e.script_id == script_id]
+
+
+@asynccontextmanager
+async def misty(
+    *,
+    port: int = 0,
+    start_sim: bool = True,
+    timeout: float = 1.0,
+    retry: Retry | None = None,
+    limits: Limits = MISTY_LIMITS,
+) -> AsyncIterator[Rig]:
+    sim = MistySim(speed=20)
+    running = await server.start(sim, port=port) if start_sim else None
+    url = running.url if running else f"http://127.0.0.1:{port}"
+    retry = retry or Retry(attempts=3, backoff=0.02, max_backoff=0.1)
+    client = MistyClient(url, timeout=timeout, retry=retry, limits=limits)
+    await client.start()
+    events: list[Event] = []
+    runner = ScriptRunner(
+        MistyDriver(client, FAST), robot="misty", origin=ORIGIN, emit=events.append, action_timeout=5
+    )
+    worker = asyncio.create_task(runner.run())
+    if running:
+        await asyncio.wait_for(client.subscribed.wait(), 3)
+    try:
+        yield Rig(sim, url, client, runner, events)
+    finally:
+        await runner.close()
+        await worker
+        await client.close()
+        if running:
+            await running.close()
+
+
+def run(coro: Any) -> Any:
+    return asyncio.run(coro)
+
+
+# ---- every ontology action makes its documented calls --------------------------------------------------
+def test_look_directions_move_the_head_as_the_table_says() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            directions = values("look-direction")
+            assert await rig.run(script(*(Action("LookInDirection", (d,)) for d in directions))) == "finished"
+            calls = await rig.calls()
+            assert [c["path"] for c in calls] == ["head"] * len(directions)
+            for d, call in zip(directions, calls, strict=True):
+                pitch, yaw = LOOK[d]
+                assert call["body"] == {
+                    "Units": "degrees",
+                    "Pitch": pitch,
+                    "Roll": 0.0,
+                    "Yaw": yaw,
+                    "Duration": 0.1,
+                }
+                assert call["status"] == 200
+
+    run(body())
+
+
+def test_the_frame_is_the_robots_own() -> None:
+    # Misty's yaw is positive to its left and its roll negative to its left (the reference's ranges).
+    assert LOOK["left"][1] > 0 and LOOK["upperLeft"][1] > 0 and LOOK["right"][1] < 0
+    assert TILT["left", "small"] < 0 < TILT["right", "small"]
+
+
+def test_tilts_roll_the_head_and_keep_the_gaze() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            tilts = [
+                Action("TiltHead", (side, amount))
+                for side in ("left", "right")
+                for amount in ("small", "large")
+            ]
+            assert await rig.run(script(Action("LookInDirection", ("lowerRight",)), *tilts)) == "finished"
+            calls = (await rig.calls())[1:]
+            for tilt, call in zip(tilts, calls, strict=True):
+                assert call["path"] == "head" and call["status"] == 200
+                assert call["body"]["Roll"] == TILT[tilt.args]  # type: ignore[index]
+                assert (call["body"]["Pitch"], call["body"]["Yaw"]) == LOOK["lowerRight"]
+
+    run(body())
+
+
+def test_pointing_moves_the_named_arms_and_keeps_the_other() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            actions = [
+                Action("PointAt", (d, arm))
+                for d in values("point-direction")
+                for arm in ("left", "right", "both")
+            ]
+            assert await rig.run(script(*actions), timeout=20) == "finished"
+            calls = await rig.calls()
+            assert len(calls) == len(actions)
+            left = right = 90.0
+            for action, call in zip(actions, calls, strict=True):
+                direction, arm = action.args
+                left = POINT[direction] if arm in ("left", "both") else left  # type: ignore[index]
+                right = POINT[direction] if arm in ("right", "both") else right  # type: ignore[index]
+                assert call["path"] == "arms/set" and call["status"] == 200
+                assert call["body"] == {
+                    "Units": "degrees",
+                    "Duration": 0.1,
+                    "LeftArmPosition": left,
+                    "RightArmPosition": right,
+                }
+
+    run(body())
+
+
+def test_each_emotion_shows_its_eye_image() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            emotions = values("emotion")
+            assert await rig.run(script(*(Action("SetEyes", (e,)) for e in emotions))) == "finished"
+            calls = await rig.calls()
+            assert [(c["path"], c["body"]["FileName"], c["status"]) for c in calls] == [
+                ("images/display", EYES[e], 200) for e in emotions
+            ]
+            assert set(EYES.values()) <= server.IMAGES
+
+    run(body())
+
+
+def test_speech_completes_on_its_tts_event_and_queues_behind_speech() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            first, second = "Could you spin the small blue triangle?", "Great."
+            start = time.monotonic()
+            s = script(
+                Action("SayText", (first,)),
+                Action("SayText", (second,)),
+                Action("LookInDirection", ("down",)),
+            )
+            assert await rig.run(s) == "finished"
+            took = time.monotonic() - start
+            calls = await rig.calls()
+            assert [c["path"] for c in calls] == ["tts/speak", "head", "tts/speak"]
+            speak = [c for c in calls if c["path"] == "tts/speak"]
+            assert speak[0]["body"]["Text"] == first and speak[0]["body"]["Flush"] is False
+            assert speak[0]["body"]["UtteranceId"] != speak[1]["body"]["UtteranceId"]
+            spoken = len(first) / server.CHARS_PER_SECOND / 20
+            assert speak[1]["t"] >= speak[0]["t"] + spoken * 0.9  # the second waited for the first
+            assert took >= (len(first) + len(second)) / server.CHARS_PER_SECOND / 20
+            kinds = [(e.index, e.status) for e in rig.actions()]
+            assert kinds.index((0, "completed")) < kinds.index((1, "started"))
+
+    run(body())
+
+
+def test_the_capabilities_cover_the_ontology() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            caps = rig.runner.capabilities()
+            assert set(caps.actions) == {a.name for a in ONTOLOGY.actions} and caps.substitutes == {}
+
+    run(body())
+
+
+# ---- preemption and cancel stop speech and motion ------------------------------------------------------
+def test_preemption_stops_speech_and_motion_first() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            long = "This is a rather long sentence that keeps Misty talking for a while, on purpose."
+            rig.runner.submit(
+                script(Action("SayText", (long,)), Action("PointAt", ("upwards", "both")), id="low")
+            )
+            await rig.until(lambda: len(rig.sim.calls) >= 2)
+            assert await rig.run(script(Action("SayText", ("Stop!",)), priority=80, id="high")) == "finished"
+            assert rig.status("low") == "preempted"
+            paths = [c["path"] for c in await rig.calls()]
+            assert paths == ["tts/speak", "arms/set", "tts/stop", "halt", "tts/speak"]
+            # the interrupted utterance reported Interrupted; nothing of it completed
+            assert not [e for e in rig.actions("low") if e.status == "completed"]
+
+    run(body())
+
+
+def test_cancel_stops_speech_and_motion_now() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            long = "Another long sentence, long enough to be cancelled in the middle of it, surely."
+            rig.runner.submit(script(Action("SayText", (long,)), Action("LookInDirection", ("left",))))
+            await rig.until(lambda: rig.sim.speech.current is not None)
+            rig.runner.cancel(Cancel(origin=ORIGIN, robot="misty", script_id="s1"))
+            await rig.until(lambda: rig.status("s1"))
+            assert rig.status("s1") == "cancelled"
+            assert [c["path"] for c in await rig.calls()][-2:] == ["tts/stop", "halt"]
+            assert rig.sim.speech.current is None
+
+    run(body())
+
+
+# ---- faults --------------------------------------------------------------------------------------------
+def test_http_500_fails_the_action_naming_it_and_the_script_goes_on() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            await rig.fault(path="head", status=500)
+            s = script(Action("LookInDirection", ("left",)), Action("SetEyes", ("happy",)))
+            assert await rig.run(s) == "failed"
+            by_status = {e.status: e for e in rig.actions()}
+            assert by_status["failed"].error == "POST head: HTTP 500 (simulated fault: HTTP 500)"
+            assert [e.index for e in rig.actions() if e.status == "completed"] == [1]
+            assert await rig.run(script(Action("LookInDirection", ("left",)), id="s2")) == "finished"
+
+    run(body())
+
+
+def test_bad_arguments_come_back_as_misty_errors() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            with pytest.raises(
+                MistyError, match=r"POST head: HTTP 400 \(give exactly one of Velocity or Duration\)"
+            ):
+                await rig.client.call("head", {"Pitch": 0, "Velocity": 10, "Duration": 1})
+            with pytest.raises(MistyError, match=r"HTTP 400 \(Pitch 99 degrees is out of range"):
+                await rig.client.call("head", {"Pitch": 99, "Duration": 1})
+            with pytest.raises(MistyError, match="unknown argument"):
+                await rig.client.call("led", {"red": 1, "green": 2, "blue": 3, "white": 4})
+            with pytest.raises(MistyError, match="HTTP 404"):
+                await rig.client.call("dance")
+
+    run(body())
+
+
+def test_slow_replies_are_retried_when_harmless_and_never_for_speech() -> None:
+    async def body() -> None:
+        async with misty(timeout=0.2) as rig:
+            await rig.fault(path="head", status=0, delay=0.5)
+            assert await rig.run(script(Action("LookInDirection", ("up",)))) == "finished"
+            assert [c["path"] for c in await rig.calls()] == ["head", "head"]  # the slow one, then the retry
+            await rig.fault(path="tts/speak", status=0, delay=0.5)
+            assert await rig.run(script(Action("SayText", ("Hello",)), id="s2")) == "failed"
+            error = [e.error for e in rig.actions("s2") if e.status == "failed"][0]
+            assert "tts/speak" in error and "not retried" in error
+            assert [c["path"] for c in await rig.calls()].count("tts/speak") == 1
+
+    run(body())
+
+
+def test_busy_robot_503_is_retried() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            await rig.fault(path="images/display", status=503, times=2)
+            assert await rig.run(script(Action("SetEyes", ("love",)))) == "finished"
+            assert [c["status"] for c in await rig.calls()] == [503, 503, 200]
+
+    run(body())
+
+
+def test_unreachable_robot_fails_actions_then_the_bridge_recovers() -> None:
+    async def body() -> None:
+        port = free_port()
+        async with misty(port=port, start_sim=False) as rig:
+            s = script(Action("LookInDirection", ("left",)), Action("SayText", ("Hello?",)))
+            assert await rig.run(s) == "failed"
+            errors = [e.error for e in rig.actions() if e.status == "failed"]
+            assert "POST head: Misty unreachable at" in errors[0] and "after 3 tries" in errors[0]
+            assert "no event stream" in errors[1]
+            # the robot comes up: the event stream reconnects and the same bridge carries on
+            running = await server.start(rig.sim, port=port)
+            try:
+                await asyncio.wait_for(rig.client.subscribed.wait(), 3)
+                assert await rig.run(script(*s.actionList, id="s2")) == "finished"
+            finally:
+                await running.close()
+
+    run(body())
+
+
+def test_a_dropped_event_stream_fails_the_speech_and_reconnects() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            long = "A sentence that is still being spoken when the event stream drops away."
+            rig.runner.submit(script(Action("SayText", (long,))))
+            await rig.until(lambda: rig.sim.speech.current is not None)
+            async with httpx.AsyncClient() as http:
+                await http.post(f"{rig.url}/sim/disconnect")
+            await rig.until(lambda: rig.status("s1"))
+            assert "event stream dropped" in [e.error for e in rig.actions() if e.status == "failed"][0]
+            await asyncio.wait_for(rig.client.subscribed.wait(), 3)
+            assert await rig.run(script(Action("SayText", ("Back.",)), id="s2")) == "finished"
+
+    run(body())
+
+
+# ---- nothing out of range ever reaches the robot ---------------------------------------------------------
+def _arg(spec: str) -> st.SearchStrategy[Any]:
+    if spec == "text":
+        return st.text(min_size=1, max_size=30).filter(str.strip)
+    return st.sampled_from(values(spec))
+
+
+ACTION_ARGS = {
+    "SayText": ["text"],
+    "PointAt": ["point-direction", "arm"],
+    "LookInDirection": ["look-direction"],
+    "SetEyes": ["emotion"],
+    "TiltHead": ["tilt-side", "tilt-amount"],
+}
+valid_action = st.one_of(
+    *(
+        st.tuples(*(_arg(a) for a in args)).map(lambda t, n=name: Action(n, t))
+        for name, args in ACTION_ARGS.items()
+    ),
+    st.integers(0, 30).map(lambda ms: Action("Pause", (ms,))),
+)
+junk_action = st.builds(
+    Action,
+    st.sampled_from([*ACTION_ARGS, "Pause", "Dance"]),
+    st.lists(st.one_of(st.integers(-(10**6), 10**6), st.text(max_size=10)), max_size=3).map(tuple),
+)
+
+
+NARROW = Limits(
+    {
+        **MISTY_LIMITS.ranges,
+        "head.pitch": Range(-5, 5),
+        "head.roll": Range(-10, 10),
+        "head.yaw": Range(-10, 10),
+        "arm.position": Range(-10, 50),
+    }
+)
+"""Calibrated limits narrower than the mapping's values, so generated scripts do get clamped."""
+
+LIMITED = {  # (path, argument) → the limit it must respect
+    **{("head", axis): f"head.{axis.lower()}" for axis in ("Pitch", "Roll", "Yaw")},
+    ("head", "Duration"): "head.duration",
+    ("head", "Velocity"): "velocity",
+    ("arms/set", "LeftArmPosition"): "arm.position",
+    ("arms/set", "RightArmPosition"): "arm.position",
+    ("arms/set", "Duration"): "arm.duration",
+    ("arms", "Position"): "arm.position",
+    ("arms", "Velocity"): "velocity",
+    **{("led", c): "led" for c in ("red", "green", "blue")},
+    ("images/display", "Alpha"): "display.alpha",
+}
+
+
+def _in_range(call: dict[str, Any], limits: Limits = MISTY_LIMITS) -> bool:
+    """Whether every numeric argument of ``call`` lies within ``limits`` (and none goes unchecked)."""
+    for name, value in call["body"].items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            continue
+        limit = LIMITED.get((call["path"], name))
+        if limit is None or value not in limits[limit]:
+            return False
+    return True
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(actions=st.lists(st.one_of(valid_action, junk_action), min_size=1, max_size=6))
+def test_no_generated_script_sends_an_out_of_range_command(actions: list[Action]) -> None:
+    async def body() -> None:
+        async with misty(limits=NARROW) as rig:
+            await rig.run(script(*actions), timeout=10)
+            calls = await rig.calls()
+            assert all(c["status"] == 200 for c in calls), calls
+            assert all(_in_range(c, NARROW) for c in calls), calls
+
+    run(body())
+
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=32)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    pitch=finite,
+    roll=finite,
+    yaw=finite,
+    duration=finite,
+    left=finite,
+    right=finite,
+    led=st.integers(-999, 999),
+)
+def test_the_client_clamps_whatever_it_is_asked(
+    pitch: float, roll: float, yaw: float, duration: float, left: float, right: float, led: int
+) -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            await rig.client.move_head(pitch=pitch, roll=roll, yaw=yaw, duration=duration)
+            await rig.client.move_head(pitch=pitch, velocity=duration)
+            await rig.client.move_arms(left=left, right=right, duration=duration)
+            await rig.client.move_arm("left", left, velocity=roll)
+            await rig.client.set_led(led, -led, led)
+            await rig.client.display_image("e_Joy.jpg", alpha=pitch)
+            calls = await rig.calls()
+            assert all(c["status"] == 200 for c in calls), calls
+            assert all(_in_range(c) for c in calls)
+
+    run(body())
+
+
+def test_limits_cover_every_axis_within_misty_ranges() -> None:
+    for axis, (lo, hi) in server.HEAD.items():
+        assert lo <= MISTY_LIMITS[f"head.{axis}"].low <= MISTY_LIMITS[f"head.{axis}"].high <= hi
+    assert (
+        server.ARM[0] <= MISTY_LIMITS["arm.position"].low
+        and MISTY_LIMITS["arm.position"].high <= server.ARM[1]
+    )
+    assert all(not math.isinf(r.high) for r in MISTY_LIMITS.ranges.values())
+
+
+# ---- the service: bus, HTTP endpoint, separate processes ---------------------------------------------------
+def test_the_bridge_serves_the_bus_and_http_against_a_simulator_process() -> None:
+    sim_port, http_port = free_port(), free_port()
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "services.misty_bridge.simulator", "--port", str(sim_port), "--speed", "20"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        assert sim.stdout is not None and "simulated Misty" in sim.stdout.readline().decode()
+        with start_router(in_process=True) as router:
+            config = router.client_config("misty-test")
+            args = ["--misty", f"http://127.0.0.1:{sim_port}", "--http", f"127.0.0.1:{http_port}"]
+            args += ["--motion-scale", "0.1"]
+            with (
+                run_service("services.misty_bridge", *args, config=config, ready="misty-bridge") as bridge,
+                Bus("test", config) as bus,
+            ):
+                _exercise_bridge(bus, sim_port, http_port, bridge.output)
+    finally:
+        sim.terminate()
+        sim.wait(5)
+
+
+def _exercise_bridge(bus: Bus, sim_port: int, http_port: int, output: Callable[[], str]) -> None:
+    events: list[Event] = []
+    errors: list[Error] = []
+    bus.subscribe(bus.keys.event("misty"), ActionEvent | ScriptEvent, lambda e, _r: events.append(e))  # type: ignore[arg-type]
+    bus.subscribe(bus.keys.error("misty-bridge"), Error, lambda e, _r: errors.append(e))
+
+    def finished(script_id: str) -> str | None:
+        done = [e.status for e in events if isinstance(e, ScriptEvent) and e.script_id == script_id]
+        return next((s for s in done if s in ("finished", "failed")), None)
+
+    def wait(check: Callable[[], object], what: str) -> None:
+        deadline = time.monotonic() + 10
+        while not check():
+            assert time.monotonic() < deadline, f"no {what}; events {events}\n{output()}"
+            time.sleep(0.02)
+
+    caps = bus.query(bus.keys.capabilities("misty"), None, Capabilities)
+    assert caps and isinstance(caps[0], Capabilities) and "SayText" in caps[0].actions
+
+    time.sleep(0.3)  # let the event subscription reach the router before the first script
+    s = script(Action("SayText", ("Hello there",)), Action("LookInDirection", ("lowerLeft",)), id="bus1")
+    bus.publish(bus.keys.script("misty"), s)
+    wait(lambda: finished("bus1"), "finished script from the bus")
+    assert finished("bus1") == "finished"
+    assert {e.intent_id for e in events if e.script_id == "bus1"} == {"i1"}
+
+    paper = {
+        "intent": "confirm",
+        "description": "from HTTP",
+        "actionList": [{"name": "SetEyes", "args": ["happy"]}],
+    }
+    reply = httpx.post(f"http://127.0.0.1:{http_port}/script", json=paper, timeout=5)
+    assert reply.status_code == 202, reply.text
+    script_id = reply.json()["script_id"]
+    wait(lambda: finished(script_id), "finished script from HTTP")
+    assert httpx.post(f"http://127.0.0.1:{http_port}/script", content=b'{"intent": 1}').status_code == 400
+    assert httpx.get(f"http://127.0.0.1:{http_port}/capabilities").json()["robot"] == "misty"
+
+    bus.publish_raw(bus.keys.script("misty"), RawSample(b'{"not": "a script"}'))
+    wait(lambda: errors, "error for a malformed script")
+    assert errors[0].error == "malformed"
+
+    calls = httpx.get(f"http://127.0.0.1:{sim_port}/sim/calls").json()
+    assert [c["path"] for c in calls] == ["tts/speak", "head", "images/display"]
+    assert calls[2]["body"] == {"FileName": "e_Admiration.jpg", "Alpha": 1}

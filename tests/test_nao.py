@@ -1,0 +1,648 @@
+"""The NAO bridge against the simulated NAO over real qi sockets: mapping, limits, speech, stops, lost sessions."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import re
+import socket
+import time
+from collections.abc import AsyncIterator, Callable, Iterator
+from concurrent.futures import Future
+from contextlib import asynccontextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import pytest
+import qi
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from services.nao_bridge import mapping
+from services.nao_bridge.client import Backoff, NaoCallError, NaoClient, NaoUnavailable
+from services.nao_bridge.driver import NaoDriver, prepare
+from services.nao_bridge.joints import DEGREES, LIMITS, PITCH_AT_MAX_YAW_DEG, head_pitch_range
+from services.nao_bridge.simulator.server import SimulatedNao
+from services.nao_bridge.simulator.speech import speech_seconds
+from shared import ontology as onto
+from shared.bus import Bus
+from shared.messages import (
+    Action,
+    ActionEvent,
+    ActionScript,
+    Cancel,
+    Capabilities,
+    Event,
+    Origin,
+    ScriptEvent,
+)
+from shared.script_runner import ScriptRunner
+from shared.testing import ServiceProcess, run_service, start_router
+from tests.conftest import SHARED, need
+
+ORIGIN = Origin(service="test", instance="t")
+ONTOLOGY = onto.load()
+SCALE = 0.2  # the simulated NAO at five times a robot's speed
+FAST = Backoff(initial=0.05, factor=2.0, maximum=0.2)
+SAY = "Could you spin the small blue triangle to the right?"
+TERMINAL = ("finished", "failed", "cancelled", "preempted")
+
+
+def values(vocabulary: str) -> list[str]:
+    return [str(v.value) for v in ONTOLOGY.symbols(vocabulary).values()]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def script(*actions: Action, id: str = "s1", priority: int = 0) -> ActionScript:
+    return ActionScript(
+        id=id,
+        origin=ORIGIN,
+        intent_id="i1",
+        robot="nao",
+        priority=priority,
+        intent="instruct",
+        description="test",
+        actionList=actions,
+    )
+
+
+def every_action() -> list[Action]:
+    """One of each ontology action with each value of its vocabularies (and both tilt sides)."""
+    return [
+        *(Action("LookInDirection", (d,)) for d in values("look-direction")),
+        *(Action("PointAt", (d, arm)) for d in values("point-direction") for arm in values("arm")),
+        *(Action("SetEyes", (e,)) for e in values("emotion")),
+        *(Action("TiltHead", (side, "small")) for side in values("tilt-side")),
+        Action("SayText", ("Hello.",)),
+        Action("Pause", (10,)),
+    ]
+
+
+# ---- the limits the reference gives, read from it independently ----------------------------------------
+def reference_limits() -> dict[str, tuple[float, float]]:
+    """naoqi.md's joint table (degrees), with ``L/RX`` rows split into ``LX`` and ``RX``."""
+    text = need(SHARED / "reference" / "naoqi.md").read_text().replace("−", "-")
+    table = text.split("## Joint limits (degrees)", 1)[1].split("\n\n", 1)[0]
+    limits: dict[str, tuple[float, float]] = {}
+    for name, cell in re.findall(r"^\| (\w[\w/]*) \| ([^|]+) \|$", table, re.MULTILINE):
+        if name == "joint":
+            continue
+        numbers = [float(n) for n in re.findall(r"-?\d+(?:\.\d+)?", cell)]
+        names = [f"{side}{name[3:]}" for side in "LR"] if name.startswith("L/R") else [name]
+        for joint in names:
+            limits[joint] = (numbers[0], numbers[1])
+    return limits
+
+
+def within_limits(call: dict[str, Any] | mapping.Call) -> list[str]:
+    """What is out of the reference's range in an ``angleInterpolation`` call (nothing: ``[]``)."""
+    args = call.args if isinstance(call, mapping.Call) else call["args"]
+    names, angles = args[0], [a[0] for a in args[1]]
+    targets = dict(zip(names, angles, strict=True))
+    problems = []
+    for joint, angle in targets.items():
+        low, high = (0.0, 1.0) if joint.endswith("Hand") else map(math.radians, DEGREES[joint])
+        if joint == "HeadPitch":
+            edge = head_pitch_range(targets.get("HeadYaw", 0.0))
+            low, high = max(low, edge.low), min(high, edge.high)
+        if not low - 1e-9 <= angle <= high + 1e-9:
+            problems.append(f"{joint}={angle} not in {low}..{high}")
+    return problems
+
+
+def test_the_joint_table_is_the_references() -> None:
+    reference = reference_limits()
+    hands = {joint: reference.pop(joint) for joint in ("LHand", "RHand")}
+    assert reference == DEGREES
+    assert hands == {"LHand": (0.0, 1.0), "RHand": (0.0, 1.0)}
+    assert {j: (r.low, r.high) for j, r in LIMITS.ranges.items() if j in DEGREES} == {
+        j: (math.radians(lo), math.radians(hi)) for j, (lo, hi) in DEGREES.items()
+    }
+    text = (SHARED / "reference" / "naoqi.md").read_text().replace("−", "-")
+    assert f"about {PITCH_AT_MAX_YAW_DEG[0]} … {PITCH_AT_MAX_YAW_DEG[1]} at ±119.5 yaw" in text
+
+
+def test_head_pitch_narrows_with_yaw() -> None:
+    full, edge = head_pitch_range(0.0), head_pitch_range(math.radians(-119.5))
+    assert (math.degrees(full.low), math.degrees(full.high)) == pytest.approx((-38.5, 29.5))
+    assert (math.degrees(edge.low), math.degrees(edge.high)) == pytest.approx(PITCH_AT_MAX_YAW_DEG)
+    middle = head_pitch_range(math.radians(60))
+    assert full.low < middle.low < edge.low and edge.high < middle.high < full.high
+
+
+# ---- the mapping (pure) ---------------------------------------------------------------------------------
+def test_the_frame_is_the_robots_own() -> None:
+    # NAO's HeadYaw and ShoulderRoll are positive toward its left; its pitches positive downwards.
+    yaw, pitch = mapping.look("left").angles
+    assert yaw > 0 and pitch == 0 and mapping.look("right").angles[0] < 0
+    assert mapping.look("down").angles[1] > 0 > mapping.look("up").angles[1]
+    left = mapping.point("left", "left")
+    right = mapping.point("right", "right")
+    assert left.angles[left.names.index("LShoulderRoll")] > 0
+    assert right.angles[right.names.index("RShoulderRoll")] < 0
+    low = mapping.point("down", "left")
+    assert low.angles[low.names.index("LShoulderPitch")] > 0
+
+
+def test_every_mapped_call_is_within_the_references_limits() -> None:
+    moves = [mapping.look(d) for d in values("look-direction")]
+    moves += [mapping.point(d, arm) for d in values("point-direction") for arm in values("arm")]
+    for move in moves:
+        assert within_limits(move.call()) == [], move
+    assert all(len(mapping.point(d, "both").names) == 12 for d in values("point-direction"))
+
+
+def test_speech_text_cannot_carry_naoqi_tags() -> None:
+    assert mapping.say("Well \\pau=5000\\ done") == (mapping.Say("Well pau=5000 done"),)
+    assert mapping.say("  ") == ()
+
+
+def test_tilt_is_substituted_by_a_look_to_its_side() -> None:
+    for amount in values("tilt-amount"):
+        assert mapping.tilt_substitute(Action("TiltHead", ("left", amount))) == (
+            Action("LookInDirection", ("lowerLeft",)),
+        )
+        assert mapping.tilt_substitute(Action("TiltHead", ("right", amount))) == (
+            Action("LookInDirection", ("lowerRight",)),
+        )
+
+
+@given(
+    yaw=st.floats(allow_nan=False, allow_infinity=False, min_value=-1e6, max_value=1e6),
+    pitch=st.floats(allow_nan=False, allow_infinity=False, min_value=-1e6, max_value=1e6),
+)
+def test_the_head_is_clamped_whatever_it_is_asked(yaw: float, pitch: float) -> None:
+    assert within_limits(mapping.head_move(yaw, pitch, 0.5).call()) == []
+
+
+# ---- rigs -----------------------------------------------------------------------------------------------
+@dataclass
+class Rig:
+    """A runner driving a NAO through the real client; ``events`` is everything it emitted."""
+
+    nao: SimulatedNao | None
+    client: NaoClient
+    runner: ScriptRunner
+    events: list[Event] = field(default_factory=list)
+
+    def status(self, script_id: str = "s1") -> str | None:
+        found = [e.status for e in self.events if isinstance(e, ScriptEvent) and e.script_id == script_id]
+        return next((s for s in reversed(found) if s in TERMINAL), None)
+
+    def actions(self, script_id: str = "s1") -> list[ActionEvent]:
+        return [e for e in self.events if isinstance(e, ActionEvent) and e.script_id == script_id]
+
+    def when(self, index: int, status: str, script_id: str = "s1") -> float:
+        times = [
+            e.time.timestamp() for e in self.actions(script_id) if (e.index, e.status) == (index, status)
+        ]
+        assert times, f"no {status} for action {index}: {self.events}"
+        return times[0]
+
+    async def until(self, check: Callable[[], object], timeout: float = 5.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not check():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out; events: {self.events}")
+            await asyncio.sleep(0.01)
+
+    async def run(self, s: ActionScript, timeout: float = 10.0) -> str:
+        self.runner.submit(s)
+        await self.until(lambda: self.status(s.id), timeout)
+        return str(self.status(s.id))
+
+    def sent(self, since: int = 0) -> list[dict[str, Any]]:
+        """What the simulator received since call ``since``, except the bridge's preparation."""
+        assert self.nao is not None
+        skip = {"wakeUp", "setAutonomousAbilityEnabled"}
+        return [c for c in self.nao.calls()[since:] if c["method"] not in skip]
+
+
+@asynccontextmanager
+async def rig(url: str | None = None, *, scale: float = SCALE) -> AsyncIterator[Rig]:
+    """A simulated NAO (unless ``url`` names one) and a runner driving it through the real client."""
+    nao = SimulatedNao(scale=scale) if url is None else None
+    client = NaoClient(url or nao.url, on_connect=prepare, backoff=FAST)  # type: ignore[union-attr]
+    client.start()
+    events: list[Event] = []
+    runner = ScriptRunner(NaoDriver(client), robot="nao", origin=ORIGIN, emit=events.append, action_timeout=5)
+    worker = asyncio.create_task(runner.run())
+    if nao is not None:
+        assert await asyncio.to_thread(client.wait_connected, 5.0)
+    try:
+        yield Rig(nao, client, runner, events)
+    finally:
+        await runner.close()
+        await worker
+        client.close()
+        if nao is not None:
+            nao.close()
+
+
+def run(coro: Any) -> Any:
+    return asyncio.run(coro)
+
+
+# ---- every action makes its documented calls ------------------------------------------------------------
+def test_every_ontology_action_makes_the_documented_naoqi_calls() -> None:
+    async def body() -> None:
+        async with rig(scale=0.02) as r:
+            actions = every_action()
+            assert await r.run(script(*actions), timeout=20) == "finished", r.events
+            sent = r.sent()
+            assert [c["error"] for c in sent] == [""] * len(sent)
+            expected = []
+            for action in actions:
+                if action.name == "TiltHead":
+                    action = mapping.tilt_substitute(action)[0]
+                expected += [command.call() for command in _commands(action)]
+            got = sorted(repr(_rounded([c["service"], c["method"], c["args"]])) for c in sent)
+            want = sorted(repr(_rounded([c.service, c.method, list(c.args)])) for c in expected)
+            assert got == want  # as multisets: calls sent together may be served in either order
+            for call in sent:
+                if call["method"] == "angleInterpolation":
+                    assert within_limits(call) == []
+            tilts = [i for i, a in enumerate(actions) if a.name == "TiltHead"]
+            for index in tilts:
+                events = [e for e in r.actions() if e.index == index]
+                assert [e.status for e in events] == ["substituted", "started", "completed"]
+            first = next(e for e in r.actions() if e.index == tilts[0])
+            assert first.substitute == (Action("LookInDirection", ("lowerLeft",)),)
+
+    run(body())
+
+
+def _rounded(value: Any) -> Any:
+    """Floats to 5 decimals: ``fadeRGB``'s arguments cross qi as 32-bit floats."""
+    if isinstance(value, list | tuple):
+        return [_rounded(v) for v in value]
+    return round(value, 5) if isinstance(value, float) else value
+
+
+def _commands(action: Action) -> tuple[mapping.Command, ...]:
+    if action.name == "SayText":
+        return mapping.say(str(action.args[0]))
+    if action.name == "LookInDirection":
+        return (mapping.look(str(action.args[0])),)
+    if action.name == "PointAt":
+        return (mapping.point(str(action.args[0]), str(action.args[1])),)
+    if action.name == "SetEyes":
+        return (mapping.eyes(str(action.args[0])),)
+    return ()
+
+
+def test_the_robot_ends_where_the_mapping_sends_it() -> None:
+    async def body() -> None:
+        async with rig() as r:
+            actions = (Action("LookInDirection", ("upperRight",)), Action("SetEyes", ("confused",)))
+            assert await r.run(script(*actions, Action("PointAt", ("left", "left")))) == "finished"
+            state = r.nao.state()  # type: ignore[union-attr]
+            yaw, pitch = mapping.look("upperRight").angles
+            assert state["joints"]["HeadYaw"] == pytest.approx(yaw, abs=1e-6)
+            assert state["joints"]["HeadPitch"] == pytest.approx(pitch, abs=1e-6)
+            assert state["leds"]["FaceLeds"] == pytest.approx(list(mapping.EYES["confused"]), abs=1e-6)
+            assert state["stiffness"]["LShoulderRoll"] == 1.0  # the bridge woke the robot
+            assert state["abilities"]["BasicAwareness"] is False
+
+    run(body())
+
+
+def test_the_capabilities_name_the_substitute() -> None:
+    async def body() -> None:
+        async with rig() as r:
+            caps = r.runner.capabilities()
+            assert set(caps.actions) == {"SayText", "PointAt", "LookInDirection", "SetEyes", "Pause"}
+            assert "TiltHead" in caps.substitutes and "head roll" in caps.substitutes["TiltHead"]
+
+    run(body())
+
+
+# ---- speech, stops -------------------------------------------------------------------------------------
+def test_speech_completes_when_the_say_future_does_and_queues_behind_speech() -> None:
+    async def body() -> None:
+        async with rig() as r:
+            actions = (
+                Action("SayText", (SAY,)),
+                Action("SayText", ("Thanks.",)),
+                Action("SetEyes", ("happy",)),
+            )
+            assert await r.run(script(*actions)) == "finished"
+            spoken = speech_seconds(SAY) * SCALE
+            assert r.when(0, "completed") - r.when(0, "started") == pytest.approx(spoken, abs=0.15)
+            assert r.when(1, "started") >= r.when(0, "completed")  # the second waited its turn
+            assert r.when(2, "completed") < r.when(0, "completed")  # others did not wait for speech
+            says = [c for c in r.sent() if c["method"] == "say"]
+            assert [c["args"] for c in says] == [[SAY], ["Thanks."]]
+            assert says[1]["t"] - says[0]["t"] == pytest.approx(spoken, abs=0.15)
+
+    run(body())
+
+
+def test_cancel_stops_speech_and_motion_at_once() -> None:
+    async def body() -> None:
+        async with rig(scale=1.0) as r:
+            nao = r.nao
+            assert nao is not None
+            r.runner.submit(script(Action("SayText", (SAY,)), Action("PointAt", ("upwards", "both"))))
+            await r.until(lambda: nao.state()["speaking"] == SAY and any(e.index == 1 for e in r.actions()))
+            await asyncio.sleep(0.2)
+            r.runner.cancel(Cancel(origin=ORIGIN, robot="nao", id="c1"))
+            await r.until(lambda: r.status() == "cancelled")
+            methods = [c["method"] for c in nao.calls()]
+            assert "stopAll" in methods and "killTasksUsingResources" in methods
+            state = nao.state()
+            assert state["speaking"] == "" and state["queued"] == []
+            await asyncio.sleep(0.2)
+            assert nao.state()["joints"] == state["joints"]  # the arms stopped where they were
+            assert -math.pi / 2 < state["joints"]["LShoulderPitch"] < 1.4  # …on their way up
+
+    run(body())
+
+
+def test_a_higher_priority_script_preempts_and_stops_the_robot_first() -> None:
+    async def body() -> None:
+        async with rig(scale=1.0) as r:
+            nao = r.nao
+            assert nao is not None
+            r.runner.submit(script(Action("SayText", (SAY,))))
+            await r.until(lambda: nao.state()["speaking"] == SAY)
+            urgent = script(Action("SayText", ("Careful!",)), id="s2", priority=50)
+            await r.run(urgent)
+            assert r.status("s1") == "preempted" and r.status("s2") == "finished"
+            methods = [c["method"] for c in nao.calls()]
+            assert methods.index("stopAll") < len(methods) - 1 - methods[::-1].index("say")
+
+    run(body())
+
+
+# ---- the simulator enforces NAOqi's rules -------------------------------------------------------------
+def test_the_simulator_refuses_out_of_range_angles_and_records_it() -> None:
+    with SimulatedNao(scale=SCALE) as nao:
+        client = NaoClient(nao.url, backoff=FAST)
+        client.start()
+        try:
+            assert client.wait_connected(5)
+            client.call_sync("ALMotion", "wakeUp")
+            with pytest.raises(NaoCallError, match=r"HeadYaw 2.2000 is out of its range"):
+                client.call_sync("ALMotion", "angleInterpolation", "HeadYaw", 2.2, 0.5, True)
+            # HeadPitch's range at large yaw is narrower than at yaw 0 (naoqi.md).
+            with pytest.raises(NaoCallError, match=r"HeadPitch 0.4000 is out of its range"):
+                client.call_sync(
+                    "ALMotion",
+                    "angleInterpolation",
+                    ["HeadYaw", "HeadPitch"],
+                    [[2.0], [0.4]],
+                    [[0.5], [0.5]],
+                    True,
+                )
+            with pytest.raises(NaoCallError, match=r"LElbowRoll"):
+                client.call_sync("ALMotion", "setAngles", ["LElbowRoll"], [0.1], 0.5)
+            with pytest.raises(NaoCallError, match=r"red 1.5 is outside"):
+                client.call_sync("ALLeds", "fadeRGB", "FaceLeds", 1.5, 0.0, 0.0, 0.1)
+            refused = [c for c in nao.calls() if c["error"]]
+            assert [c["method"] for c in refused] == ["angleInterpolation"] * 2 + ["setAngles", "fadeRGB"]
+            assert nao.state()["joints"]["HeadYaw"] == 0.0  # a refused command moves nothing
+        finally:
+            client.close()
+
+
+def test_the_simulator_takes_its_time_like_naoqi() -> None:
+    with SimulatedNao(scale=1.0) as nao:
+        session = qi.Session()
+        session.connect(nao.url)
+        try:
+            motion, leds = session.service("ALMotion"), session.service("ALLeds")
+            motion.wakeUp()
+            start = time.monotonic()
+            motion.angleInterpolation(["HeadYaw"], [[0.3, 0.5]], [[0.2, 0.4]], True)
+            assert time.monotonic() - start == pytest.approx(0.4, abs=0.1)
+            start = time.monotonic()
+            motion.setAngles("HeadYaw", -0.5, 0.1)  # 1 rad at a tenth of the top speed: non-blocking
+            assert time.monotonic() - start < 0.1
+            time.sleep(0.3)
+            assert -0.5 < motion.getAngles("HeadYaw", True)[0] < 0.5  # on its way
+            start = time.monotonic()
+            leds.fadeRGB("FaceLeds", "green", 0.3)
+            assert time.monotonic() - start == pytest.approx(0.3, abs=0.1)
+            sim = session.service("SARSimulator")
+            assert [c["method"] for c in sim.calls()][-3:] == ["setAngles", "getAngles", "fadeRGB"]
+            heard: list[object] = []
+            done = session.service("ALMemory").subscriber("ALTextToSpeech/TextDone")
+            done.signal.connect(heard.append)
+            start = time.monotonic()
+            session.service("ALTextToSpeech").say("Hi \\pau=200\\ there")  # 9 characters and a pause
+            assert time.monotonic() - start == pytest.approx(9 * 0.065 + 0.2, abs=0.05)
+            deadline = time.monotonic() + 2
+            while not heard and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert heard == [True]
+        finally:
+            session.close()
+
+
+# ---- losing the session ---------------------------------------------------------------------------------
+def test_a_session_lost_mid_script_fails_its_actions_then_the_client_reconnects() -> None:
+    async def body() -> None:
+        url = f"tcp://127.0.0.1:{free_port()}"
+        nao = SimulatedNao(url, scale=1.0)
+        async with rig(url) as r:
+            assert await asyncio.to_thread(r.client.wait_connected, 5.0)
+            r.runner.submit(script(Action("SayText", (SAY,)), Action("PointAt", ("up", "left"))))
+            await r.until(lambda: nao.state()["speaking"] == SAY)
+            nao.close()  # the robot goes away mid-sentence
+            await r.until(lambda: r.status() is not None)
+            assert r.status() == "failed"
+            failed = {e.index: e.error for e in r.actions() if e.status == "failed"}
+            assert set(failed) == {0, 1} and failed[0].startswith("ALTextToSpeech.say: ")
+            # While it is away, actions fail at once, naming why.
+            assert await r.run(script(Action("SetEyes", ("happy",)), id="s2")) == "failed"
+            assert "not connected" in r.actions("s2")[0].error
+            again = SimulatedNao(url, scale=SCALE)
+            try:
+                assert await asyncio.to_thread(r.client.wait_connected, 5.0)
+                assert [c["method"] for c in again.calls()][:1] == ["wakeUp"]  # prepared again
+                assert await r.run(script(Action("SetEyes", ("love",)), id="s3")) == "finished"
+            finally:
+                again.close()
+
+    run(body())
+
+
+def test_the_client_raises_at_once_without_a_robot_and_backs_off() -> None:
+    delays = Backoff(initial=0.1, factor=2.0, maximum=0.5).delays()
+    assert [next(delays) for _ in range(5)] == [0.1, 0.2, 0.4, 0.5, 0.5]
+    client = NaoClient(f"tcp://127.0.0.1:{free_port()}", backoff=FAST)
+    client.start()
+    try:
+        assert not client.wait_connected(0.3)
+        with pytest.raises(NaoUnavailable, match="not connected"):
+            client.call("ALTextToSpeech", "say", "hello")
+    finally:
+        client.close()
+
+
+# ---- no generated script sends an out-of-range angle ---------------------------------------------------
+class Recording:
+    """Calls as the driver sends them, answered at once: the runner's and driver's path, no robot."""
+
+    url = "fake"
+
+    def __init__(self) -> None:
+        self.calls: list[mapping.Call] = []
+
+    def call(self, service: str, method: str, *args: Any) -> Future[Any]:
+        self.calls.append(mapping.Call(service, method, args))
+        done: Future[Any] = Future()
+        done.set_result(None)
+        return done
+
+    def has(self, service: str) -> bool:
+        return False
+
+
+ACTIONS = st.one_of(
+    st.builds(lambda d: Action("LookInDirection", (d,)), st.sampled_from(values("look-direction"))),
+    st.builds(
+        lambda d, a: Action("PointAt", (d, a)),
+        st.sampled_from(values("point-direction")),
+        st.sampled_from(values("arm")),
+    ),
+    st.builds(
+        lambda s, a: Action("TiltHead", (s, a)),
+        st.sampled_from(values("tilt-side")),
+        st.sampled_from(values("tilt-amount")),
+    ),
+    st.builds(lambda e: Action("SetEyes", (e,)), st.sampled_from(values("emotion"))),
+    st.builds(lambda ms: Action("Pause", (ms,)), st.integers(0, 3)),
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(ACTIONS, min_size=1, max_size=12))
+def test_no_generated_script_sends_an_out_of_range_joint_angle(actions: list[Action]) -> None:
+    async def body() -> list[mapping.Call]:
+        calls = Recording()
+        events: list[Event] = []
+        runner = ScriptRunner(NaoDriver(calls), robot="nao", origin=ORIGIN, emit=events.append)
+        worker = asyncio.create_task(runner.run())
+        runner.submit(script(*actions))
+        while not any(isinstance(e, ScriptEvent) and e.status in TERMINAL for e in events):
+            await asyncio.sleep(0)
+        await runner.close()
+        await worker
+        assert events[-1].status == "finished", events
+        return calls.calls
+
+    sent = run(body())
+    moves = [c for c in sent if c.method == "angleInterpolation"]
+    assert len(moves) == sum(a.name in ("LookInDirection", "PointAt", "TiltHead") for a in actions)
+    for call in moves:
+        assert within_limits(call) == []
+
+
+@pytest.fixture(scope="module")
+def shared_nao() -> Iterator[SimulatedNao]:
+    with SimulatedNao(scale=0.01) as nao:
+        yield nao
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(ACTIONS, min_size=1, max_size=6))
+def test_generated_scripts_pass_the_simulators_own_limit_checks(
+    shared_nao: SimulatedNao, actions: list[Action]
+) -> None:
+    async def body() -> None:
+        async with rig(shared_nao.url) as r:
+            assert await asyncio.to_thread(r.client.wait_connected, 5.0)
+            since = len(shared_nao.calls())
+            assert await r.run(script(*actions)) == "finished", r.events
+            assert [c["error"] for c in shared_nao.calls()[since:]] == [""] * (
+                len(shared_nao.calls()) - since
+            )
+
+    run(body())
+
+
+# ---- the bridge process over the bus --------------------------------------------------------------------
+def start_simulator(port: int, config: Any) -> ServiceProcess:
+    sim = ServiceProcess(
+        "services.nao_bridge.simulator", ["--port", str(port), "--scale", "0.5"], config=config
+    )
+    deadline = time.monotonic() + 10
+    while "listening on" not in sim.output():
+        if sim.process.poll() is not None or time.monotonic() > deadline:
+            sim.stop()
+            raise AssertionError(f"the simulator did not start:\n{sim.output()}")
+        time.sleep(0.02)
+    return sim
+
+
+def test_the_bridge_process_keeps_serving_through_a_lost_session() -> None:
+    port = free_port()
+    with start_router() as router:
+        config = router.client_config("nao-test")
+        sim = start_simulator(port, config)
+        try:
+            with (
+                run_service(
+                    "services.nao_bridge",
+                    "--nao",
+                    f"tcp://127.0.0.1:{port}",
+                    config=config,
+                    ready="nao-bridge",
+                ) as bridge,
+                Bus("test", router.client_config("nao-test", "tester")) as bus,
+            ):
+                events: list[Event] = []
+                bus.subscribe(bus.keys.event("nao"), Event, lambda e, _: events.append(e))
+
+                def status(script_id: str) -> str | None:
+                    found = [
+                        e.status for e in events if isinstance(e, ScriptEvent) and e.script_id == script_id
+                    ]
+                    return next((s for s in found if s in TERMINAL), None)
+
+                def send(s: ActionScript, timeout: float = 10.0) -> str:
+                    bus.publish(bus.keys.script("nao"), s)
+                    deadline = time.monotonic() + timeout
+                    while status(s.id) is None:
+                        assert time.monotonic() < deadline, f"{events}\n{bridge.output()}"
+                        time.sleep(0.02)
+                    return str(status(s.id))
+
+                def capabilities() -> Capabilities:
+                    (caps,) = bus.query(bus.keys.capabilities("nao"), None, Capabilities)
+                    assert isinstance(caps, Capabilities), caps
+                    return caps
+
+                def send_until_finished(*actions: Action, timeout: float = 10.0) -> None:
+                    """Until the bridge has (re)connected, its actions fail at once, naming why."""
+                    deadline = time.monotonic() + timeout
+                    while send(script(*actions, id=f"try-{time.monotonic_ns()}")) != "finished":
+                        assert time.monotonic() < deadline, bridge.output()
+                        time.sleep(0.1)
+
+                assert "TiltHead" in capabilities().substitutes
+                send_until_finished(Action("TiltHead", ("right", "large")), Action("SayText", ("Hi.",)))
+                long = script(Action("SayText", (SAY * 3,)), id="p2")
+                bus.publish(bus.keys.script("nao"), long)
+                while not any(isinstance(e, ActionEvent) and e.script_id == "p2" for e in events):
+                    time.sleep(0.02)
+                sim.process.kill()  # the robot dies mid-sentence
+                sim.process.wait()
+                deadline = time.monotonic() + 5
+                while status("p2") is None:
+                    assert time.monotonic() < deadline, events
+                    time.sleep(0.02)
+                assert status("p2") == "failed"
+                assert capabilities().robot == "nao"  # still serving
+                sim.stop()
+                sim = start_simulator(port, config)
+                send_until_finished(Action("SetEyes", ("happy",)))
+        finally:
+            sim.stop()
