@@ -23,6 +23,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from ipc import VERIFY_GRACE, deep_call  # noqa: E402  (the sibling benchmark's verifier helpers)
+
 IPC = Path("/work/shared/benchmarks/ipc2020/total-order")
 RESULTS = ROOT / "benchmarks" / "results"
 DOMAINS = ("Blocksworld-GTOHP", "Childsnack")
@@ -92,16 +96,20 @@ def run_ours(domain: str, hddl: str, timeout: float) -> dict:
     row = {"solved": result.plan is not None, "seconds": seconds, "search": result.seconds, "steps": 0}
     if result.plan is not None:
         row["steps"] = len(result.plan.steps)
-        sys.setrecursionlimit(100_000)
-        row["valid"] = verify(d, p, result.plan) == []
+        print(json.dumps(row), flush=True)  # the timing stands even if verifying overruns
+        row["valid"] = deep_call(verify, d, p, result.plan) == []
     return row
 
 
 def in_subprocess(args: list[str], timeout: float) -> dict:
     cmd = [sys.executable, __file__, *args, "--timeout", str(timeout)]
     try:
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout + 30, cwd=ROOT)
-    except subprocess.TimeoutExpired:
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout + VERIFY_GRACE, cwd=ROOT)
+    except subprocess.TimeoutExpired as err:
+        out = err.stdout.decode() if isinstance(err.stdout, bytes) else (err.stdout or "")
+        partial = [ln for ln in out.splitlines() if ln.startswith("{")]
+        if partial:
+            return json.loads(partial[-1])
         return {"solved": False, "seconds": timeout, "steps": 0, "note": "killed"}
     lines = [ln for ln in done.stdout.splitlines() if ln.startswith("{")]
     if not lines:

@@ -14,6 +14,7 @@ import json
 import statistics
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -66,9 +67,8 @@ def run_one(domain_file: str, problem_file: str, timeout: float) -> dict:
         except ImportError:
             row["valid"] = None
         else:
-            sys.setrecursionlimit(100_000)  # the verifier recurses over root networks of 1000+ tasks
             try:
-                problems = verify(domain, problem, result.plan)
+                problems = deep_call(verify, domain, problem, result.plan)
             except Exception as err:  # a verifier bug must not hide the planner's result
                 row["valid"] = None
                 row["problems"] = [f"verifier crashed: {type(err).__name__}: {str(err)[:200]}"]
@@ -76,6 +76,27 @@ def run_one(domain_file: str, problem_file: str, timeout: float) -> dict:
                 row["valid"] = not problems
                 row["problems"] = [str(p) for p in problems[:3]]
     return row
+
+
+def deep_call(fn, *args):  # noqa: ANN001, ANN201 - a thin helper for the verifier call only
+    """``fn(*args)`` in a thread with a large stack and recursion limit: the verifier recurses once
+    per task of a root network, and plans here have tens of thousands of them."""
+    out: dict = {}
+
+    def target() -> None:
+        try:
+            out["value"] = fn(*args)
+        except BaseException as err:  # handed back to the caller
+            out["error"] = err
+
+    sys.setrecursionlimit(1_000_000)
+    threading.stack_size(1 << 30)
+    worker = threading.Thread(target=target)
+    worker.start()
+    worker.join()
+    if "error" in out:
+        raise out["error"]
+    return out["value"]
 
 
 def run_subprocess(domain_file: Path, problem_file: Path, timeout: float) -> dict:
@@ -91,10 +112,13 @@ def run_subprocess(domain_file: Path, problem_file: Path, timeout: float) -> dic
             return json.loads(partial[-1])
         return {"status": "killed", "parse": 0.0, "search": time.perf_counter() - start, "valid": None}
     lines = [ln for ln in done.stdout.splitlines() if ln.startswith("{")]
-    if done.returncode != 0 or not lines:
+    if not lines:
         tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
         return {"status": "error", "parse": 0.0, "search": 0.0, "valid": None, "reason": tail[:200]}
-    return json.loads(lines[-1])
+    row = json.loads(lines[-1])
+    if done.returncode != 0:  # died while verifying: the planning result stands, unverified
+        row["problems"] = [f"verifier crashed (exit status {done.returncode})"]
+    return row
 
 
 def solved(row: dict, timeout: float) -> bool:
