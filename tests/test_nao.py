@@ -99,7 +99,7 @@ def reference_limits() -> dict[str, tuple[float, float]]:
     return limits
 
 
-def within_limits(call: dict[str, Any] | mapping.Call) -> list[str]:
+def out_of_range(call: dict[str, Any] | mapping.Call) -> list[str]:
     """What is out of the reference's range in an ``angleInterpolation`` call (nothing: ``[]``)."""
     args = call.args if isinstance(call, mapping.Call) else call["args"]
     names, angles = args[0], [a[0] for a in args[1]]
@@ -153,7 +153,7 @@ def test_every_mapped_call_is_within_the_references_limits() -> None:
     moves = [mapping.look(d) for d in values("look-direction")]
     moves += [mapping.point(d, arm) for d in values("point-direction") for arm in values("arm")]
     for move in moves:
-        assert within_limits(move.call()) == [], move
+        assert out_of_range(move.call()) == [], move
     assert all(len(mapping.point(d, "both").names) == 12 for d in values("point-direction"))
 
 
@@ -177,7 +177,7 @@ def test_tilt_is_substituted_by_a_look_to_its_side() -> None:
     pitch=st.floats(allow_nan=False, allow_infinity=False, min_value=-1e6, max_value=1e6),
 )
 def test_the_head_is_clamped_whatever_it_is_asked(yaw: float, pitch: float) -> None:
-    assert within_limits(mapping.head_move(yaw, pitch, 0.5).call()) == []
+    assert out_of_range(mapping.head_move(yaw, pitch, 0.5).call()) == []
 
 
 # ---- rigs -----------------------------------------------------------------------------------------------
@@ -266,7 +266,7 @@ def test_every_ontology_action_makes_the_documented_naoqi_calls() -> None:
             assert got == want  # as multisets: calls sent together may be served in either order
             for call in sent:
                 if call["method"] == "angleInterpolation":
-                    assert within_limits(call) == []
+                    assert out_of_range(call) == []
             tilts = [i for i, a in enumerate(actions) if a.name == "TiltHead"]
             for index in tilts:
                 events = [e for e in r.actions() if e.index == index]
@@ -542,7 +542,7 @@ def test_no_generated_script_sends_an_out_of_range_joint_angle(actions: list[Act
     moves = [c for c in sent if c.method == "angleInterpolation"]
     assert len(moves) == sum(a.name in ("LookInDirection", "PointAt", "TiltHead") for a in actions)
     for call in moves:
-        assert within_limits(call) == []
+        assert out_of_range(call) == []
 
 
 @pytest.fixture(scope="module")

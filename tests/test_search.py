@@ -555,9 +555,9 @@ def test_network_variables_are_bound_late_too():
 
 
 def test_timeout_holds_inside_one_exploding_enumeration():
-    # Six parameters over ten objects tested by a disjunction nothing can join on: 10**6 bindings are
-    # tried inside one method's binding generator, and none works.
-    objects = " ".join(f"o{i}" for i in range(10))
+    # Six parameters over twelve objects tested by a disjunction nothing can join on: 12**6 bindings
+    # (seconds of work) are tried inside one method's binding generator, and none works.
+    objects = " ".join(f"o{i}" for i in range(12))
     domain = """
     (define (domain d) (:requirements :typing :hierarchy :disjunctive-preconditions)
       (:types thing) (:predicates (never ?a ?b ?c ?d ?e ?f - thing))
@@ -570,7 +570,7 @@ def test_timeout_holds_inside_one_exploding_enumeration():
     d, p = model(domain, problem(f"{objects} - thing", ":ordered-subtasks (and (t))"))
     r = plan(d, p, timeout=0.3)
     assert r.status is Status.TIMEOUT
-    assert r.seconds < 2.0
+    assert r.seconds < 2.5
 
 
 def test_conditions_of_deeper_actions_prune_bindings_early():

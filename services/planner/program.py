@@ -62,7 +62,7 @@ class CMethod:
         "index",
         "params",
         "size",
-        "match",  # only while compiling: what the task's alternatives generator is built from
+        "section",  # only while compiling: what the task's alternatives generator is built from
         "expand",
         "subtasks",
         "preds",
@@ -79,7 +79,7 @@ class CMethod:
         self.index = index
         self.params = tuple(p.name for p in method.params)
         self.size = len(method.network.subtasks)
-        self.match: Any = None
+        self.section: Any = None
         self.expand: Any = None  # only for a total-order network compiled for total-order search
         self.subtasks: Any = None
         self.preds: tuple[frozenset[int], ...] = ()
@@ -142,7 +142,7 @@ class Program:
             self.tasks[m.task].methods.append(self._method(m, i))
         _mark_recursive(self.tasks)
         for t in self.tasks.values():
-            t.alternatives = self.gen.alternatives(t.name, [m.match for m in t.methods])
+            t.alternatives = self.gen.alternatives(t.name, [m.section for m in t.methods])
         self._bind_all()
 
     # -- building --
@@ -162,7 +162,7 @@ class Program:
         for t in tasks:
             t.alternatives = ns[t.alternatives]
             for m in t.methods:
-                m.match = None
+                m.section = None
                 m.subtasks = ns[m.subtasks]
                 if m.expand is not None:
                     m.expand = ns[m.expand]
@@ -184,7 +184,7 @@ class Program:
         cm = self._method(method, -1)
         task = CTask("__htn__")
         task.methods = [cm]
-        task.alternatives = self.gen.alternatives("__htn__", [cm.match])
+        task.alternatives = self.gen.alternatives("__htn__", [cm.section])
         self._resolve([task])
         return task
 
@@ -214,7 +214,7 @@ class Program:
         ref = self.gen.value(("REF", id(cm)), "M", lambda: cm)
         first = [lit for lit in _dedupe(lits + hard) if not lit.vars & late]
         first_soft = [a for a in soft if not free_vars(a) & late]
-        cm.match = Section(ref, m.task_args, m.params, first, first_soft, late)  # compiled per task, below
+        cm.section = Section(ref, m.task_args, m.params, first, first_soft, late)  # compiled per task, below
         if not self.total_order and lits:
             cm.check = self.gen.checker(m.name, m.params, lits)
         refs = [self.ref(s) for s in m.network.subtasks]

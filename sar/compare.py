@@ -1,0 +1,389 @@
+"""Run one action script on the simulated Misty and the simulated NAO side by side, and compare.
+
+Each robot is its bridge's own driver (``MistyDriver`` over ``MistyClient``, ``NaoDriver`` over
+``NaoClient``) under the shared :class:`~shared.script_runner.ScriptRunner`, against its simulator
+speaking its real protocol (Misty: HTTP + WebSocket, NAO: qi), all in this process; no bus. Both runners
+get the script at the same instant, so every time is measured from that common submission.
+
+For each action and robot the comparison keeps: the driver calls and the raw robot calls they made
+(Misty: ``POST <path> <body>``; NAO: ``Service.method(args)``), when the action started and completed,
+what was substituted and what skipped (with why). An action is *lost* when a robot reports neither that it
+started, nor that it was skipped or failed, by the end of the script: that is what must never happen.
+
+``scale`` (< 1: faster) shrinks every simulated duration alike: speech (both simulators), motion
+(Misty's ``Timing``, NAO's simulator) and ``Pause`` (a :class:`ScaledClock` for the runners). Times are
+reported as measured (wall clock); ``robot_ms`` divides by the scale to give the robot's own time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextvars
+import itertools
+from collections.abc import AsyncIterator, Iterable, Mapping, Sequence
+from concurrent.futures import Future
+from contextlib import AsyncExitStack, asynccontextmanager
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any, Final
+
+from shared.messages import Action, ActionEvent, ActionScript, Event, Origin, ScriptEvent
+from shared.script_runner import METHODS, Done, Driver, ScriptRunner, Substitution
+
+ROBOTS: Final = ("misty", "nao")
+MAX_START_DIFF: Final = 0.050  # s: the most two robots' starts of one action may differ
+TERMINAL: Final = frozenset({"finished", "failed", "cancelled", "preempted"})
+_CURRENT: contextvars.ContextVar[DriverCall | None] = contextvars.ContextVar("compare_call", default=None)
+
+
+# ---- what was measured -----------------------------------------------------------------------------
+@dataclass(slots=True)
+class DriverCall:
+    """One driver method the runner called, and the raw robot calls it made."""
+
+    method: str
+    args: tuple[Any, ...]
+    raw: list[str] = field(default_factory=list)
+
+    def text(self) -> str:
+        return f"{self.method}({', '.join(map(repr, self.args))})"
+
+
+@dataclass(slots=True)
+class Outcome:
+    """What one robot did with one action (times in seconds since the script was submitted)."""
+
+    statuses: list[str] = field(default_factory=list)
+    started: float | None = None
+    completed: float | None = None
+    substitute: tuple[Action, ...] = ()
+    skipped: str = ""
+    error: str = ""
+    calls: list[DriverCall] = field(default_factory=list)
+
+    @property
+    def lost(self) -> bool:
+        """Neither started, skipped nor failed: nothing said what became of it."""
+        return self.started is None and not self.skipped and not self.error
+
+
+@dataclass(slots=True)
+class ActionComparison:
+    index: int
+    action: Action
+    robots: dict[str, Outcome]
+
+    @property
+    def start_diff(self) -> float | None:
+        """The spread of the robots' start times, when every robot started the action."""
+        starts = [o.started for o in self.robots.values()]
+        if any(s is None for s in starts):
+            return None
+        return max(starts) - min(starts)  # type: ignore[type-var, operator]
+
+
+@dataclass(slots=True)
+class Comparison:
+    """One script on every robot."""
+
+    script: ActionScript
+    actions: list[ActionComparison]
+    script_status: dict[str, str]
+    scale: float = 1.0
+
+    @property
+    def max_start_diff(self) -> float:
+        return max((d for a in self.actions if (d := a.start_diff) is not None), default=0.0)
+
+    def lost(self) -> list[tuple[int, str]]:
+        return [(a.index, r) for a in self.actions for r, o in a.robots.items() if o.lost]
+
+    def failed(self) -> list[tuple[int, str, str]]:
+        return [(a.index, r, o.error) for a in self.actions for r, o in a.robots.items() if o.error]
+
+    def problems(self, max_diff: float = MAX_START_DIFF) -> list[str]:
+        """Why this comparison fails: lost or failed actions, starts too far apart; empty if none."""
+        found = [f"action {i} lost on {r}" for i, r in self.lost()]
+        found += [f"action {i} failed on {r}: {e}" for i, r, e in self.failed()]
+        found += [
+            f"action {a.index} ({a.action.name}) starts {a.start_diff * 1000:.1f} ms apart"
+            for a in self.actions
+            if a.start_diff is not None and a.start_diff > max_diff
+        ]
+        return found
+
+    def to_builtins(self) -> dict[str, Any]:
+        return {
+            "intent": self.script.intent,
+            "scale": self.scale,
+            "max_start_diff_ms": round(self.max_start_diff * 1000, 3),
+            "script": self.script_status,
+            "problems": self.problems(),
+            "actions": [
+                {
+                    "index": a.index,
+                    "name": a.action.name,
+                    "args": list(a.action.args),
+                    "start_diff_ms": None if a.start_diff is None else round(a.start_diff * 1000, 3),
+                    "robots": {r: _outcome_builtins(o, self.scale) for r, o in a.robots.items()},
+                }
+                for a in self.actions
+            ],
+        }
+
+
+def _outcome_builtins(o: Outcome, scale: float) -> dict[str, Any]:
+    def ms(t: float | None) -> float | None:
+        return None if t is None else round(t * 1000, 3)
+
+    return {
+        "events": o.statuses,
+        "started_ms": ms(o.started),
+        "completed_ms": ms(o.completed),
+        "robot_started_ms": None if o.started is None else round(o.started / scale * 1000, 1),
+        "substitute": [{"name": s.name, "args": list(s.args)} for s in o.substitute],
+        "skipped": o.skipped,
+        "error": o.error,
+        "calls": [{"driver": c.text(), "robot": c.raw} for c in o.calls],
+        "lost": o.lost,
+    }
+
+
+# ---- instrumentation -------------------------------------------------------------------------------
+class ScaledClock:
+    """The loop's time, with every sleep (``Pause``, timeouts) ``scale`` times as long."""
+
+    def __init__(self, scale: float) -> None:
+        self.scale = scale
+
+    def time(self) -> float:
+        return asyncio.get_running_loop().time()
+
+    async def sleep(self, seconds: float) -> None:
+        await asyncio.sleep(max(0.0, seconds * self.scale))
+
+
+class RecordingDriver:
+    """A driver that records each call the runner makes (and, through ``_CURRENT``, its raw calls)."""
+
+    def __init__(self, inner: Driver) -> None:
+        self.inner = inner
+        self.pending: list[DriverCall] = []
+
+    @property
+    def limits(self) -> Any:
+        return self.inner.limits
+
+    @property
+    def actions(self) -> frozenset[str]:
+        return self.inner.actions
+
+    @property
+    def substitutions(self) -> Mapping[str, Substitution]:
+        return self.inner.substitutions
+
+    async def _call(self, method: str, *args: Any) -> Done:
+        record = DriverCall(method, args)
+        token = _CURRENT.set(record)
+        try:
+            return await getattr(self.inner, method)(*args)
+        finally:
+            _CURRENT.reset(token)
+            self.pending.append(record)
+
+    async def say_text(self, text: str) -> Done:
+        return await self._call("say_text", text)
+
+    async def point_at(self, direction: str, arm: str) -> Done:
+        return await self._call("point_at", direction, arm)
+
+    async def look_in_direction(self, direction: str) -> Done:
+        return await self._call("look_in_direction", direction)
+
+    async def set_eyes(self, emotion: str) -> Done:
+        return await self._call("set_eyes", emotion)
+
+    async def tilt_head(self, side: str, amount: str) -> Done:
+        return await self._call("tilt_head", side, amount)
+
+    async def stop_speech(self) -> None:
+        await self.inner.stop_speech()
+
+    async def stop_motion(self) -> None:
+        await self.inner.stop_motion()
+
+    def take(self, names: Iterable[str]) -> list[DriverCall]:
+        """The oldest pending call of each of ``names``'s driver methods, removed from the pending."""
+        taken: list[DriverCall] = []
+        for name in names:
+            method = METHODS.get(name)
+            match = next((c for c in self.pending if c.method == method), None)
+            if match is not None:
+                self.pending.remove(match)
+                taken.append(match)
+        return taken
+
+
+def _note_raw(text: str) -> None:
+    record = _CURRENT.get()
+    if record is not None:
+        record.raw.append(text)
+
+
+class _NaoCalls:
+    """A NAO client that notes every call it sends on the driver call it belongs to."""
+
+    def __init__(self, client: Any) -> None:
+        self.client, self.url = client, client.url
+
+    def call(self, service: str, method: str, *args: Any) -> Future[Any]:
+        _note_raw(f"{service}.{method}({', '.join(map(repr, args))})")
+        return self.client.call(service, method, *args)
+
+    def has(self, service: str) -> bool:
+        return self.client.has(service)
+
+
+# ---- the robots ------------------------------------------------------------------------------------
+@dataclass(slots=True)
+class Robot:
+    """One robot ready to run scripts: its runner, its recording driver, its events."""
+
+    name: str
+    driver: RecordingDriver
+    runner: ScriptRunner | None = None
+    events: list[tuple[float, Event]] = field(default_factory=list)
+    done: asyncio.Event = field(default_factory=asyncio.Event)
+
+
+@asynccontextmanager
+async def simulated_robots(scale: float = 1.0, robots: Sequence[str] = ROBOTS) -> AsyncIterator[list[Robot]]:
+    """Start each robot's simulator on a free loopback port, its client, driver and runner."""
+    if scale <= 0:
+        raise ValueError("scale must be positive")
+    origin = Origin(service="sar-compare", instance="compare")
+    async with AsyncExitStack() as stack:
+        made: list[Robot] = []
+        for name in robots:
+            driver = await (_misty if name == "misty" else _nao)(stack, scale)
+            made.append(Robot(name, RecordingDriver(driver)))
+        tasks = []
+        for robot in made:
+            robot.runner = ScriptRunner(
+                robot.driver,
+                robot=robot.name,
+                origin=origin,
+                emit=partial(_collect, robot),
+                clock=ScaledClock(scale),
+                action_timeout=max(5.0, 60.0 * scale) / scale,  # sleeps are scaled: ≥ 5 s of wall time
+            )
+            tasks.append(asyncio.get_running_loop().create_task(robot.runner.run()))
+        try:
+            yield made
+        finally:
+            for robot in made:
+                assert robot.runner is not None
+                await robot.runner.close()
+            await asyncio.gather(*tasks, return_exceptions=True)
+
+
+def _collect(robot: Robot, event: Event) -> None:
+    robot.events.append((asyncio.get_running_loop().time(), event))
+    if isinstance(event, ScriptEvent) and event.status in TERMINAL:
+        robot.done.set()
+
+
+async def _misty(stack: AsyncExitStack, scale: float) -> Driver:
+    from services.misty_bridge.client import MistyClient
+    from services.misty_bridge.mapping import MistyDriver, Timing
+    from services.misty_bridge.simulator.server import MistySim, start
+
+    class Client(MistyClient):
+        async def call(self, path: str, body: Mapping[str, Any] | None = None, **kw: Any) -> Any:
+            _note_raw(f"POST {path} {dict(body or {})}")
+            return await super().call(path, body, **kw)
+
+    running = await start(MistySim(speed=1 / scale))
+    stack.push_async_callback(running.close)
+    client = Client(running.url)
+    await client.start()
+    stack.push_async_callback(client.close)
+    await asyncio.wait_for(client.subscribed.wait(), 10)
+    t = Timing()
+    return MistyDriver(client, Timing(look=t.look * scale, tilt=t.tilt * scale, point=t.point * scale))
+
+
+async def _nao(stack: AsyncExitStack, scale: float) -> Driver:
+    from services.nao_bridge.client import NaoClient
+    from services.nao_bridge.driver import NaoDriver, prepare
+    from services.nao_bridge.simulator.server import SimulatedNao
+
+    nao = stack.enter_context(SimulatedNao(scale=scale))
+    client = NaoClient(nao.url, on_connect=prepare)
+    client.start()
+    stack.callback(client.close)
+    if not await asyncio.to_thread(client.wait_connected, 20.0):
+        raise RuntimeError(f"the simulated NAO at {nao.url} did not accept a session")
+    return NaoDriver(_NaoCalls(client))
+
+
+# ---- one comparison --------------------------------------------------------------------------------
+_ids = itertools.count()
+
+
+async def compare(robots: Sequence[Robot], script: ActionScript, scale: float = 1.0) -> Comparison:
+    """Run ``script`` on every robot at once and compare what each did."""
+    loop = asyncio.get_running_loop()
+    for robot in robots:
+        robot.events.clear()
+        robot.done.clear()
+        robot.driver.pending.clear()
+    t0 = loop.time()
+    for robot in robots:
+        assert robot.runner is not None
+        robot.runner.submit(script)
+    await asyncio.gather(*(r.done.wait() for r in robots))
+    await asyncio.sleep(0)
+    actions = [ActionComparison(i, a, {}) for i, a in enumerate(script.actionList)]
+    status: dict[str, str] = {}
+    for robot in robots:
+        outcomes = [Outcome() for _ in script.actionList]
+        for t, event in robot.events:
+            if isinstance(event, ScriptEvent):
+                status[robot.name] = event.status + (f": {event.error}" if event.error else "")
+            elif isinstance(event, ActionEvent):
+                _apply(outcomes[event.index], robot.driver, event, t - t0, script.actionList[event.index])
+        for a, o in zip(actions, outcomes, strict=True):
+            a.robots[robot.name] = o
+    return Comparison(script, actions, status, scale)
+
+
+def _apply(o: Outcome, driver: RecordingDriver, event: ActionEvent, t: float, action: Action) -> None:
+    o.statuses.append(event.status)
+    if event.status == "substituted":
+        o.substitute = event.substitute
+    elif event.status == "started":
+        o.started = t
+        if action.name != "Pause":
+            o.calls += driver.take(s.name for s in (o.substitute or (action,)))
+    elif event.status == "completed":
+        o.completed = t
+    elif event.status == "skipped":
+        o.skipped = event.reason
+    elif event.status == "failed":
+        o.error = event.error
+        if action.name != "Pause":
+            o.calls += driver.take(s.name for s in (o.substitute or (action,)))
+
+
+def as_script(intent: str, description: str, actions: Iterable[Action]) -> ActionScript:
+    """An ActionScript for ``actions`` (fresh ids), as the bridges would get it from the planner."""
+    origin = Origin(service="sar-compare", instance="compare")
+    return ActionScript(
+        origin=origin,
+        intent_id=f"compare-{next(_ids)}",
+        robot="any",
+        intent=intent,
+        description=description,
+        actionList=tuple(actions),
+    )
