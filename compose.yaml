@@ -59,16 +59,34 @@ services:
     command: ["python", "-m", "services.planner"]
     environment: { <<: *env, SAR_INSTANCE: planner }
 
-  # Simulated robots, until the robot bridges land.
+  # The robots: each bridge drives its robot's simulator, which speaks the robot's own protocol (Misty:
+  # HTTP + WebSocket, NAO: NAOqi over qi). For a real robot, drop its simulator and point the bridge at
+  # it (--misty http://<ip>, --nao tcp://<ip>:9559), as `sar up --misty URL / --nao URL` does.
+  misty-sim:
+    <<: *sar
+    command: ["python", "-m", "services.misty_bridge.simulator", "--host", "0.0.0.0", "--port", "8080"]
+    environment: { <<: *env, SAR_INSTANCE: misty-sim }
+
+  nao-sim:
+    <<: *sar
+    command: ["python", "-m", "services.nao_bridge.simulator", "--host", "0.0.0.0", "--port", "9559"]
+    environment: { <<: *env, SAR_INSTANCE: nao-sim }
+
   misty:
     <<: *sar
-    command: ["python", "-m", "services.simrobot", "--robot", "misty"]
+    command: ["python", "-m", "services.misty_bridge", "--misty", "http://misty-sim:8080", "--robot", "misty", "--http", "off"]
     environment: { <<: *env, SAR_INSTANCE: misty }
+    depends_on:
+      router: { condition: service_healthy }
+      misty-sim: { condition: service_started }
 
   nao:
     <<: *sar
-    command: ["python", "-m", "services.simrobot", "--robot", "nao"]
+    command: ["python", "-m", "services.nao_bridge", "--nao", "tcp://nao-sim:9559", "--robot", "nao"]
     environment: { <<: *env, SAR_INSTANCE: nao }
+    depends_on:
+      router: { condition: service_healthy }
+      nao-sim: { condition: service_started }
 
   decider:
     <<: *sar

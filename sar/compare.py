@@ -12,7 +12,8 @@ started, nor that it was skipped or failed, by the end of the script: that is wh
 
 ``scale`` (< 1: faster) shrinks every simulated duration alike: speech (both simulators), motion
 (Misty's ``Timing``, NAO's simulator) and ``Pause`` (a :class:`ScaledClock` for the runners). Times are
-reported as measured (wall clock); ``robot_ms`` divides by the scale to give the robot's own time.
+reported as measured (wall clock), not divided by the scale: what the clients and simulators add in
+latency does not shrink with it.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from __future__ import annotations
 import asyncio
 import contextvars
 import itertools
-from collections.abc import AsyncIterator, Iterable, Mapping, Sequence
+from collections.abc import AsyncIterator, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Future
 from contextlib import AsyncExitStack, asynccontextmanager
 from dataclasses import dataclass, field
@@ -33,6 +34,13 @@ from shared.script_runner import METHODS, Done, Driver, ScriptRunner, Substituti
 ROBOTS: Final = ("misty", "nao")
 MAX_START_DIFF: Final = 0.050  # s: the most two robots' starts of one action may differ
 TERMINAL: Final = frozenset({"finished", "failed", "cancelled", "preempted"})
+WARM_UP_ACTIONS: Final = (
+    Action("SayText", ("Hello.",)),
+    Action("LookInDirection", ("center",)),
+    Action("TiltHead", ("left", "small")),
+    Action("PointAt", ("default", "both")),
+    Action("SetEyes", ("default",)),
+)
 _CURRENT: contextvars.ContextVar[DriverCall | None] = contextvars.ContextVar("compare_call", default=None)
 
 
@@ -125,14 +133,14 @@ class Comparison:
                     "name": a.action.name,
                     "args": list(a.action.args),
                     "start_diff_ms": None if a.start_diff is None else round(a.start_diff * 1000, 3),
-                    "robots": {r: _outcome_builtins(o, self.scale) for r, o in a.robots.items()},
+                    "robots": {r: _outcome_builtins(o) for r, o in a.robots.items()},
                 }
                 for a in self.actions
             ],
         }
 
 
-def _outcome_builtins(o: Outcome, scale: float) -> dict[str, Any]:
+def _outcome_builtins(o: Outcome) -> dict[str, Any]:
     def ms(t: float | None) -> float | None:
         return None if t is None else round(t * 1000, 3)
 
@@ -140,7 +148,6 @@ def _outcome_builtins(o: Outcome, scale: float) -> dict[str, Any]:
         "events": o.statuses,
         "started_ms": ms(o.started),
         "completed_ms": ms(o.completed),
-        "robot_started_ms": None if o.started is None else round(o.started / scale * 1000, 1),
         "substitute": [{"name": s.name, "args": list(s.args)} for s in o.substitute],
         "skipped": o.skipped,
         "error": o.error,
@@ -279,6 +286,9 @@ async def simulated_robots(scale: float = 1.0, robots: Sequence[str] = ROBOTS) -
             )
             tasks.append(asyncio.get_running_loop().create_task(robot.runner.run()))
         try:
+            await compare(
+                made, as_script("inform", "warm-up", WARM_UP_ACTIONS), scale
+            )  # first connections and code paths are slow: not measured
             yield made
         finally:
             for robot in made:
@@ -374,6 +384,19 @@ def _apply(o: Outcome, driver: RecordingDriver, event: ActionEvent, t: float, ac
         o.error = event.error
         if action.name != "Pause":
             o.calls += driver.take(s.name for s in (o.substitute or (action,)))
+
+
+def census_scripts(
+    intents: Sequence[str] | None = None,
+) -> Iterator[tuple[str, dict[str, Any], ActionScript]]:
+    """Every distinct behaviour of the tangram model (the census's unique scripts), first wording each."""
+    from services.planner.behavior import behaviours, default_planner
+
+    bp = default_planner()
+    for intent, state, symbolic in behaviours(bp, intents=intents):
+        rendered = bp.script_of_symbolic(intent, symbolic)
+        actions = [Action(a.name, tuple(a.args)) for a in rendered.action_list]
+        yield intent, state, as_script(intent, rendered.description, actions)
 
 
 def as_script(intent: str, description: str, actions: Iterable[Action]) -> ActionScript:

@@ -97,12 +97,14 @@ def stack(normalised: dict[str, Any]) -> dict[str, dict[str, Any]]:
 
 
 def test_compose_runs_the_services_sar_up_runs_with_the_same_commands(normalised: dict[str, Any]) -> None:
-    expected = {s.name: ["python", "-m", s.module, *s.args] for s in up.services(1, Path("/data"))}
+    expected = {
+        s.name: ["python", "-m", s.module, *s.args] for s in up.services(1, Path("/data"), up.CONTAINERS)
+    }
     assert {name: s["command"] for name, s in stack(normalised).items()} == expected
 
 
 def test_each_service_gets_the_same_sar_environment_as_under_sar_up(normalised: dict[str, Any]) -> None:
-    for service in up.services(1, Path("/data")):
+    for service in up.services(1, Path("/data"), up.CONTAINERS):
         env = up.child_env(IN_CONTAINER, service, base={})
         sar_env = {k: v for k, v in env.items() if k.startswith("SAR_")}
         assert stack(normalised)[service.name]["environment"] == sar_env, service.name
@@ -119,6 +121,16 @@ def test_every_service_is_a_restarting_client_of_the_router(normalised: dict[str
         assert service["restart"] == "unless-stopped", name
         assert service["depends_on"]["router"]["condition"] == "service_healthy", name
         assert (service["image"], service["build"]["dockerfile"]) == ("sar:latest", "Dockerfile"), name
+
+
+def test_the_bridges_drive_the_simulators_by_service_name(normalised: dict[str, Any]) -> None:
+    services = stack(normalised)
+    assert {"misty-sim", "nao-sim", "misty", "nao"} <= set(services)
+    assert "http://misty-sim:8080" in services["misty"]["command"]
+    assert "tcp://nao-sim:9559" in services["nao"]["command"]
+    for bridge, sim in (("misty", "misty-sim"), ("nao", "nao-sim")):
+        assert services[bridge]["depends_on"][sim]["condition"] == "service_started"
+        assert "0.0.0.0" in services[sim]["command"]  # reachable from the bridge's container
 
 
 def test_the_recordings_outlive_the_recorder_container(normalised: dict[str, Any]) -> None:

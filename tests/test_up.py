@@ -203,7 +203,10 @@ def _env() -> dict[str, str]:
 TRACE_LINE = re.compile(r"^\s*(?:[0-9a-f]{8}\s+)?(?:\d\d:\d\d:\d\d\.\d+|\+\d+\.\d+s)\s+([a-z]+)\s")
 FLOWING = {"state", "intent", "script", "event"}
 STARTED = re.compile(r"^sar up: started (\S+) \(pid (\d+)\)$", re.M)
-STACK = {"recorder", "trace", "planner", "misty", "nao", "decider", "perception"}
+STACK = {"recorder", "trace", "planner", "misty-sim", "nao-sim", "misty", "nao", "decider", "perception"}
+STAND_IN_STACK = {"recorder", "trace", "planner", "misty", "nao", "decider", "perception"}
+# An action event of a robot in the trace: "event  <robot> <script> [<index>] <action> <status>".
+ROBOT_ACTION = re.compile(r"\sevent\s+(misty|nao)\s+\S+\s+\[\d+\]\s+\w+\s+(started|completed|substituted)")
 
 
 class Up:
@@ -268,15 +271,23 @@ def up(tmp_path: Path) -> Iterator[Callable[..., Up]]:
         u.close()
 
 
-def assert_nothing_left(stack: Up) -> None:
+def robots_acting(stack: Up) -> set[str]:
+    """The robots whose action events the trace has shown."""
+    return {m[1] for line in list(stack.lines) if (m := ROBOT_ACTION.search(line))}
+
+
+def assert_nothing_left(stack: Up, expected: set[str] = STACK) -> None:
     pids = [pid for pids in stack.pids().values() for pid in pids]
-    assert set(stack.pids()) == STACK, stack.explain()
+    assert set(stack.pids()) == expected, stack.explain()
     assert wait_until(lambda: not any(alive(p) or group_alive(p) for p in pids), timeout=3), stack.explain()
 
 
 def test_sar_up_runs_the_stack_shows_the_trace_and_stops_after_its_duration(up: Callable[..., Up]) -> None:
     stack = up("--duration", "6")
     assert wait_until(lambda: stack.kinds() >= FLOWING, timeout=40), stack.explain()
+    # The robot events come from the real bridges, driving their simulators over the robots' protocols.
+    assert wait_until(lambda: robots_acting(stack) == {"misty", "nao"}, timeout=20), stack.explain()
+    assert "misty is up (misty-bridge)" in stack.stderr() and "nao is up (nao-bridge)" in stack.stderr()
     assert stack.process.wait(40) == 0, stack.explain()
     assert "duration reached: stopping" in stack.stderr()
     stopped = re.search(r"^sar up: stopped: (.*)$", stack.stderr(), re.M)
@@ -298,6 +309,14 @@ def test_a_signal_mid_run_stops_everything_cleanly_and_a_dead_service_is_restart
     assert stack.process.wait(30) == 0, stack.explain()
     assert f"{sig.name}: stopping" in stack.stderr()
     assert_nothing_left(stack)
+
+
+def test_stand_in_robots_are_still_available(up: Callable[..., Up]) -> None:
+    stack = up("--duration", "3", "--stand-in")
+    assert wait_until(lambda: stack.kinds() >= FLOWING, timeout=40), stack.explain()
+    assert stack.process.wait(40) == 0, stack.explain()
+    assert "misty is up (simrobot)" in stack.stderr(), stack.explain()
+    assert_nothing_left(stack, STAND_IN_STACK)
 
 
 def test_a_taken_port_is_a_clear_error(tmp_path: Path) -> None:

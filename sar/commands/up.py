@@ -2,6 +2,12 @@
 process, a client of that router, with simulated robots and a simulated tangram session; the behaviour
 trace live on stdout, what happens to the processes on stderr.
 
+The robots: each bridge (``services.misty_bridge``, ``services.nao_bridge``) runs against its robot's
+simulator (``misty-sim``, ``nao-sim``), each simulator a supervised process of its own on a free loopback
+port, so the bridge code is the code that drives a real robot. ``--misty URL`` / ``--nao URL`` point a
+bridge at a real robot instead (and start no simulator for it); ``--stand-in`` runs the bus-level
+``services.simrobot`` stand-ins instead of bridges and simulators.
+
 Services start in waves, each once the one before has announced itself on the bus (its liveliness
 token), so nothing is published before its consumers listen: the observers (recorder, trace), then the
 planner and the robots, then the decider, then perception. They stop in the reverse order, observers
@@ -19,6 +25,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import os
+import socket
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -35,7 +42,9 @@ from shared.config import BusConfig, ConfigError
 from shared.keys import KeyExprError, check_name
 
 ROOT: Final = Path(__file__).resolve().parents[2]
-ROBOTS: Final = ("misty", "nao")  # simulated until the robot bridges land
+ROBOTS: Final = ("misty", "nao")
+MISTY_PORT: Final = 8080  # the simulators' ports in containers (and by default)
+NAO_PORT: Final = 9559
 DEFAULT_PORT: Final = 7447  # Zenoh's own, so `sar trace` in another terminal finds the stack unasked
 START_TIMEOUT: Final = 20.0  # per wave; five Python services importing at once take a while on 2 cores
 TICK: Final = 0.1
@@ -55,16 +64,78 @@ class Service:
     trace: bool = False  # its stdout is this command's stdout
 
 
-def services(seed: int, out: Path) -> list[Service]:
-    """The stack ``sar up`` runs (and ``compose.yaml`` runs the same way)."""
+@dataclass(frozen=True, slots=True)
+class Robots:
+    """Which robots the bridges drive: a real robot's address, or None for its simulator."""
+
+    misty: str | None = None  # Misty's base URL, e.g. http://10.0.0.7
+    nao: str | None = None  # NAOqi's address, e.g. tcp://10.0.0.8:9559
+    stand_in: bool = False  # services.simrobot instead of bridges and simulators
+    misty_port: int = MISTY_PORT  # where a simulator listens
+    nao_port: int = NAO_PORT
+    containers: bool = False  # simulators listen on every address; bridges find them by service name
+
+
+CONTAINERS: Final = Robots(containers=True)
+"""The robots as ``compose.yaml`` runs them."""
+
+
+def robot_services(robots: Robots) -> list[Service]:
+    """The robots' part of the stack: simulators (wave 0, they do not join the bus) and bridges (wave 1)."""
+    if robots.stand_in:
+        return [Service(r, "services.simrobot", ("--robot", r), wave=1) for r in ROBOTS]
+    listen = "0.0.0.0" if robots.containers else "127.0.0.1"  # noqa: S104 - a container's own network
+    found: list[Service] = []
+    misty = robots.misty
+    if misty is None:
+        port = str(robots.misty_port)
+        found.append(
+            Service(
+                "misty-sim",
+                "services.misty_bridge.simulator",
+                ("--host", listen, "--port", port),
+                announces=False,
+            )
+        )
+        misty = f"http://{'misty-sim' if robots.containers else listen}:{port}"
+    nao = robots.nao
+    if nao is None:
+        port = str(robots.nao_port)
+        found.append(
+            Service(
+                "nao-sim",
+                "services.nao_bridge.simulator",
+                ("--host", listen, "--port", port),
+                announces=False,
+            )
+        )
+        nao = f"tcp://{'nao-sim' if robots.containers else listen}:{port}"
+    found.append(
+        Service(
+            "misty", "services.misty_bridge", ("--misty", misty, "--robot", "misty", "--http", "off"), wave=1
+        )
+    )
+    found.append(Service("nao", "services.nao_bridge", ("--nao", nao, "--robot", "nao"), wave=1))
+    return found
+
+
+def services(seed: int, out: Path, robots: Robots | None = None) -> list[Service]:
+    """The stack ``sar up`` runs (and ``compose.yaml`` runs the same way, with :data:`CONTAINERS`)."""
     return [
         Service("recorder", "services.recorder", ("--out", str(out)), wave=0, observer=True),
         Service("trace", "sar.cli", ("trace",), wave=0, announces=False, observer=True, trace=True),
         Service("planner", "services.planner", wave=1),
-        *(Service(r, "services.simrobot", ("--robot", r), wave=1) for r in ROBOTS),
+        *robot_services(robots or Robots()),
         Service("decider", "services.decider", wave=2),
         Service("perception", "services.perception", ("--seed", str(seed), "--repeat"), wave=3),
     ]
+
+
+def free_port() -> int:
+    """A TCP port free on the loopback right now (for a simulator started next)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
 
 
 def child_env(config: BusConfig, service: Service, base: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -95,6 +166,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--grace", type=float, default=5.0, metavar="S", help="SIGTERM to SIGKILL (default: %(default)s)"
     )
+    p.add_argument(
+        "--misty", metavar="URL", help="drive the Misty at URL (http://<ip>) instead of its simulator"
+    )
+    p.add_argument(
+        "--nao", metavar="URL", help="drive the NAO at URL (tcp://<ip>:9559) instead of its simulator"
+    )
+    p.add_argument(
+        "--stand-in", action="store_true", help="bus-level stand-in robots (services.simrobot), no bridges"
+    )
     p.set_defaults(func=run)
 
 
@@ -107,7 +187,11 @@ def _name(text: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     out = (args.out or Path("recordings") / datetime.now(UTC).strftime("%Y%m%d-%H%M%S")).resolve()
-    stack = [s for s in services(args.seed, out) if not (s.trace and args.no_trace)]
+    if args.stand_in and (args.misty or args.nao):
+        say("cannot start: --stand-in runs no bridges, so --misty / --nao mean nothing with it")
+        return BAD_INPUT
+    robots = Robots(args.misty, args.nao, args.stand_in, misty_port=free_port(), nao_port=free_port())
+    stack = [s for s in services(args.seed, out, robots) if not (s.trace and args.no_trace)]
     stack = [s for s in stack if _installed(s)]
     logs.configure("up", "up", "warning")  # the bus's own warnings only; the stack's story is on stderr
     with catch_stop() as stop:  # caught before anything starts, so an early Ctrl-C still stops cleanly

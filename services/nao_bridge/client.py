@@ -18,13 +18,15 @@ thread connects again with exponential backoff (:class:`Backoff`). Once a sessio
 from __future__ import annotations
 
 import threading
+import weakref
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Final, Protocol
 
 import qi
 
+from services.nao_bridge import qi_runtime
 from shared import logs
 
 log = logs.get_logger("nao_bridge.client")
@@ -73,6 +75,8 @@ class Link:
     url: str
     session: Any
     proxies: dict[str, Any]
+    watch: int | None = None  # the link of our callback on the session's ``disconnected`` signal
+    held: weakref.WeakSet[Callable[..., None]] = field(default_factory=weakref.WeakSet)
 
     def call(self, service: str, method: str, *args: Any) -> Future[Any]:
         """Call ``service.method(*args)`` through this session; see :meth:`NaoClient.call`."""
@@ -84,10 +88,19 @@ class Link:
             pending = getattr(proxy, method)(*args, _async=True)
         except (RuntimeError, AttributeError) as err:  # qi raises RuntimeError for a dead socket
             raise NaoCallError(f"{what}: {_first_line(err)}") from None
-        return _future(pending, what)
+        return _future(pending, what, self.held)
 
     def has(self, service: str) -> bool:
         return service in self.proxies
+
+    def close(self) -> None:
+        """Close the session, and wait until qi has let go of our callbacks (see ``qi_runtime``)."""
+        if self.watch is not None:
+            self.session.disconnected.disconnect(self.watch)
+            self.watch = None
+        _close(self.session)
+        self.proxies.clear()
+        qi_runtime.wait_released([weakref.ref(callback) for callback in list(self.held)])
 
 
 class NaoClient:
@@ -100,8 +113,7 @@ class NaoClient:
         backoff: Backoff = Backoff(),
         on_connect: Callable[[Calls], object] | None = None,
     ) -> None:
-        # qi warns on stderr that no qi.Application exists: none is needed, and errors still show.
-        qi.logging.setLevel(qi.logging.ERROR)
+        qi_runtime.ensure()
         self.url, self.backoff, self.on_connect = url, backoff, on_connect
         self._link: Link | None = None
         self._lock = threading.Lock()
@@ -173,17 +185,17 @@ class NaoClient:
 
     def _connect(self) -> None:
         self._lost.clear()
-        session = qi.Session()
+        link = Link(self.url, qi.Session(), {})
         try:
+            session = link.session
             session.connect(self.url)
-            proxies = {name: session.service(name) for name in REQUIRED}
-            proxies |= {name: session.service(name) for name in OPTIONAL if _offers(session, name)}
-            link = Link(self.url, session, proxies)
-            session.disconnected.connect(lambda _reason: self._on_lost(link))
+            link.proxies = {name: session.service(name) for name in REQUIRED}
+            link.proxies |= {name: session.service(name) for name in OPTIONAL if _offers(session, name)}
+            link.watch = session.disconnected.connect(self._watch(link))
             if self.on_connect is not None:  # before anyone else may call through the session
                 self.on_connect(link)
         except Exception:
-            _close(session)
+            link.close()
             raise
         with self._change:
             self._link = link
@@ -191,7 +203,16 @@ class NaoClient:
         if not session.isConnected():  # lost before it was installed: _on_lost ignored it
             self._lost.set()
             return
-        log.info("connected to NAO", url=self.url, services=sorted(proxies))
+        log.info("connected to NAO", url=self.url, services=sorted(link.proxies))
+
+    def _watch(self, link: Link) -> Callable[[str], None]:
+        """The session's ``disconnected`` callback; ``link`` tracks it until qi lets go of it."""
+
+        def lost(_reason: str) -> None:
+            self._on_lost(link)
+
+        link.held.add(lost)
+        return lost
 
     def _on_lost(self, link: Link) -> None:
         # On a qi thread: only flag it; the keeper closes the session and reconnects. A session the
@@ -206,11 +227,12 @@ class NaoClient:
         with self._lock:
             link, self._link = self._link, None
         if link is not None:
-            _close(link.session)
+            link.close()
 
 
-def _future(pending: Any, what: str) -> Future[Any]:
-    """A ``concurrent.futures.Future`` that follows the qi future ``pending``."""
+def _future(pending: Any, what: str, held: weakref.WeakSet[Callable[..., None]]) -> Future[Any]:
+    """A ``concurrent.futures.Future`` that follows the qi future ``pending``; ``held`` tracks the
+    callback qi keeps until it is done with it."""
     future: Future[Any] = Future()
 
     def settle(done: Any) -> None:  # on a qi thread
@@ -221,6 +243,7 @@ def _future(pending: Any, what: str) -> Future[Any]:
         else:
             future.set_result(done.value())
 
+    held.add(settle)
     pending.addCallback(settle)
     return future
 

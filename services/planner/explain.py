@@ -8,8 +8,8 @@ tree always gets the same ids however the search reached it.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 from services.planner.model import (
     Atom,
@@ -25,6 +25,9 @@ from services.planner.model import (
 from services.planner.plan import Decomposition, Plan, Step
 from services.planner.state import State
 from services.planner.universe import Universe
+
+if TYPE_CHECKING:  # only for annotations: program.py does not need this module
+    from services.planner.program import CMethod, Program
 
 # A search record of a decomposition: (task item, method, bindings, first child uid, facts or None).
 DecRecord = tuple[Any, Any, tuple[str, ...], int, tuple[Atom, ...] | None]
@@ -135,3 +138,14 @@ def _quantified(
                 return None
             out.extend(found)
     return out if isinstance(f, Forall) else None
+
+
+def facts_now(prog: Program) -> Callable[[CMethod, tuple[str, ...]], tuple[Atom, ...]]:
+    """For methods whose preconditions have or/imply/quantifiers: the facts that satisfy them now."""
+
+    def facts(method: CMethod, b: tuple[str, ...]) -> tuple[Atom, ...]:
+        env = dict(zip(method.params, b, strict=True))
+        found = satisfied_facts(method.method.precondition, env, prog.state, prog.universe) or []
+        return tuple(dict.fromkeys(found))
+
+    return facts

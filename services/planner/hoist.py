@@ -13,6 +13,9 @@ subtask (an action's precondition, or a compound task's start condition):
 
 What it cannot take on, it keeps as *preferences*: positive atoms whose bindings are tried first.
 None of this changes which plans exist; it only changes how soon the search finds them.
+
+It also works out what each task may delete anywhere below it (``may_delete``), which lets the search
+try last the alternatives that would undo goal facts already true (``choice.py``).
 """
 
 from __future__ import annotations

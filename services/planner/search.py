@@ -27,6 +27,7 @@ One Planner runs one search at a time: it owns a single mutable state.
 
 from __future__ import annotations
 
+import gc
 import math
 import random
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -35,8 +36,11 @@ from typing import Any
 
 import msgspec
 
-from services.planner.compile import SearchTimeout, conjuncts
-from services.planner.explain import build_plan, satisfied_facts
+from services.planner.agenda import run_agenda
+from services.planner.choice import first, protecting, shuffled
+from services.planner.explain import build_plan
+from services.planner.interleave import run_interleaved
+from services.planner.limits import Run
 from services.planner.model import (
     And,
     Atom,
@@ -50,26 +54,11 @@ from services.planner.model import (
     is_var,
 )
 from services.planner.plan import Plan, PlanResult, Status
-from services.planner.program import BIND, COMPOUND, PRIMITIVE, SEQUENCE, CMethod, CTask, Program
+from services.planner.program import COMPOUND, SEQUENCE, CMethod, CTask, Program
 
 STRATEGIES = ("first", "random")
 
 Alternatives = Callable[[CTask, tuple[str, ...]], Iterator[tuple[CMethod, tuple[str, ...]]]]
-
-
-class _Run:
-    """Limits and counters of one search."""
-
-    __slots__ = ("deadline", "max_depth", "expansions", "cycles", "repeats", "bounded", "timed_out")
-
-    def __init__(self, timeout: float | None, max_depth: int | None) -> None:
-        self.deadline = perf_counter() + timeout if timeout is not None else None
-        self.max_depth = max_depth or 0
-        self.expansions = 0
-        self.cycles = 0
-        self.repeats = 0  # search nodes cut because the same node had already failed
-        self.bounded = 0
-        self.timed_out = False
 
 
 class Planner:
@@ -111,11 +100,19 @@ class Planner:
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}; expected one of {', '.join(STRATEGIES)}")
         start = perf_counter()
-        run = _Run(timeout, max_depth)
+        run = Run(timeout, max_depth)
         rng = random.Random(seed) if strategy == "random" else None
-        plans = self._plans(facts, tasks, run, goal, params, rng)
-        found = next(plans, None)
-        plans.close()  # settles the search's counters
+        # The search allocates millions of small acyclic tuples (freed by reference counting); the
+        # cyclic collector would walk them over and over, so it pauses until the search is done.
+        collecting = gc.isenabled()
+        gc.disable()
+        try:
+            plans = self._plans(facts, tasks, run, goal, params, rng)
+            found = next(plans, None)
+            plans.close()  # settles the search's counters
+        finally:
+            if collecting:
+                gc.enable()
         if found is not None:
             return PlanResult(Status.SOLVED, found, "", perf_counter() - start, run.expansions)
         return _failure(run, timeout, max_depth, perf_counter() - start)
@@ -135,7 +132,7 @@ class Planner:
         ``limit`` plans or ``timeout`` seconds."""
         if limit is not None and limit <= 0:
             return
-        run = _Run(timeout, max_depth)
+        run = Run(timeout, max_depth)
         seen: set[bytes] = set()
         for plan in self._plans(facts, tasks, run, goal, params, None, interleave=True):
             key = msgspec.msgpack.encode(plan)
@@ -151,7 +148,7 @@ class Planner:
         self,
         facts: Iterable[Atom],
         tasks: Sequence[Subtask] | TaskNetwork,
-        run: _Run,
+        run: Run,
         goal: Formula | None,
         params: Sequence[Param],
         rng: random.Random | None,
@@ -174,18 +171,18 @@ class Planner:
             prog.state.reset(initial)
             prog.gen.ns["DEADLINE"][0] = run.deadline if run.deadline is not None else math.inf
             goal_test = self._goal(prog, goal) if goal is not None else None
-            method_alts = _first if rng is None else _shuffled(rng)
+            method_alts = first if rng is None else shuffled(rng)
             if goal is not None:
-                method_alts = _protecting(method_alts, prog, goal)
+                method_alts = protecting(method_alts, prog, goal)
             found_any = False
             starts = self._starts(prog, network, order, params, interleaving)
             for start, first_uid in starts:
                 prog.state.undo(0)
                 size = len(network.subtasks)
                 if interleaving:
-                    found = _partial_order(prog, start, first_uid, run, goal_test, method_alts, rng)
+                    found = run_interleaved(prog, start, first_uid, run, goal_test, method_alts, rng)
                 else:
-                    found = _total_order(prog, start, first_uid, run, goal_test, method_alts, rng)
+                    found = run_agenda(prog, start, first_uid, run, goal_test, method_alts, rng)
                 try:
                     for steps, decs in found:
                         found_any = True
@@ -305,7 +302,7 @@ def _network(network: TaskNetwork, roots: list[tuple]) -> tuple:
     )
 
 
-def _failure(run: _Run, timeout: float | None, max_depth: int | None, seconds: float) -> PlanResult:
+def _failure(run: Run, timeout: float | None, max_depth: int | None, seconds: float) -> PlanResult:
     cuts = [f"{run.cycles} branches pruned as cycles"] if run.cycles else []
     cuts += [f"{run.repeats} as repeats of failed search nodes"] if run.repeats else []
     pruned = f" ({', '.join(cuts)})" if cuts else ""
@@ -318,413 +315,6 @@ def _failure(run: _Run, timeout: float | None, max_depth: int | None, seconds: f
         )
         return PlanResult(Status.BOUND, None, reason, seconds, run.expansions)
     return PlanResult(Status.NO_PLAN, None, f"search space exhausted{pruned}", seconds, run.expansions)
-
-
-# --- method choice ----------------------------------------------------------------------------------
-
-
-def _first(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
-    """Methods in file order, each method's bindings in the state's (deterministic) order."""
-    return task.alternatives(args)
-
-
-def _shuffled(rng: random.Random) -> Alternatives:
-    """Every applicable (method, binding) pair of a task, in an order drawn from ``rng``."""
-
-    def alternatives(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
-        found = list(task.alternatives(args))
-        rng.shuffle(found)
-        return iter(found)
-
-    return alternatives
-
-
-def _protecting(alternatives: Alternatives, prog: Program, goal: Formula) -> Alternatives:
-    """Alternatives reordered so that those whose subtasks (or anything below them) may delete more goal
-    facts that hold now come later (a stable reorder: nothing is dropped, ties keep their order)."""
-    goal_facts: set[tuple[str, ...]] = set()
-    preds: set[str] = set()
-    for lit in conjuncts(goal):
-        if lit.kind == "pos" and not lit.vars:
-            goal_facts.add(lit.formula.args)  # type: ignore[union-attr]
-            preds.add(lit.formula.predicate)  # type: ignore[union-attr]
-    guarded = {t for t in prog.tasks.values() if any(p in preds for m in t.methods for p, _ in m.deletes)}
-    if not guarded:
-        return alternatives
-    relations = prog.state.relations
-
-    def undoes(alt: tuple[CMethod, tuple[str, ...]]) -> int:
-        method, b = alt
-        n = 0
-        for pred, template in method.deletes:
-            if pred not in preds:
-                continue
-            # None: bound below the method (or a late binding not made yet), so any value
-            pattern = [None if t is None else (b[t] if t.__class__ is int else t[0]) for t in template]  # type: ignore[index]
-            if None in pattern:
-                continue  # partly unknown: it might delete any of many facts, which says little
-            fact = tuple(pattern)
-            if fact in goal_facts and fact in relations[pred].facts:
-                n += 1
-        return n
-
-    def reordered(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
-        if task not in guarded:
-            return alternatives(task, args)
-        found = list(alternatives(task, args))
-        if len(found) > 1:
-            found.sort(key=undoes)
-        return iter(found)
-
-    return reordered
-
-
-def _repeats(ctx: tuple | None, task: CTask, args: tuple[str, ...], h: int) -> bool:
-    """Whether ``task(args)`` is already open below itself on this branch in the same state (same
-    state hash, see ``state.py``)."""
-    while ctx is not None:
-        if ctx[2] == h and ctx[0] is task and ctx[1] == args:
-            return True
-        ctx = ctx[5]
-    return False
-
-
-# --- total order ------------------------------------------------------------------------------------
-#
-# An agenda is a linked list ``(item, rest)``; an item is ``(kind, action-or-task, args, uid, ctx)``
-# where ``ctx`` is the decomposition context it was created in:
-# ``(task, args, state hash, trail mark, depth, parent ctx)``.
-
-
-def _total_order(
-    prog: Program,
-    agenda: Any,
-    next_uid: int,
-    run: _Run,
-    goal: Callable[[], bool] | None,
-    alternatives: Alternatives,
-    rng: random.Random | None,
-) -> Iterator[tuple[list, list]]:
-    state = prog.state
-    trail = state.trail
-    undo = state.undo
-    facts_now = _facts_now(prog)
-    steps: list = []
-    decs: list = []
-    stack: list = []
-    # Open decompositions of recursive tasks on this branch, (task, args, state hash) -> count, so a
-    # cycle is found in O(1) however deep the recursion; `opened` undoes its changes on backtracking.
-    open_: dict[tuple, int] = {}
-    opened: list[tuple[tuple, int]] = []
-    # Search nodes (task, args, state hash, continuation) whose every alternative failed; the same node
-    # met again elsewhere fails too. `tried` holds the open ones, by stack height.
-    failed: dict[tuple, Any] = {}
-    tried: list[tuple] = []
-    solutions = 0
-    uid = next_uid
-    max_depth = run.max_depth
-    deadline = run.deadline
-    expansions = 0
-    try:
-        while True:
-            if agenda is not None:
-                item, rest = agenda
-                kind = item[0]
-                if kind == PRIMITIVE:
-                    if item[1].apply(item[2]):
-                        steps.append(item)
-                        agenda = rest
-                        continue
-                elif kind == COMPOUND:
-                    expansions += 1
-                    if deadline is not None and not expansions & 63 and perf_counter() > deadline:
-                        run.timed_out = True
-                        return
-                    task, args, ctx = item[1], item[2], item[4]
-                    depth = ctx[4] + 1 if ctx is not None else 1
-                    h = trail[-1][2] if trail else 0
-                    after = rest[0][2] if rest is not None and rest[0][0] == _END else rest
-                    node = (task, args, h, id(after))
-                    if max_depth and depth > max_depth:
-                        run.bounded += 1
-                    elif task.recursive and (task, args, h) in open_:
-                        run.cycles += 1
-                    elif node in failed:
-                        run.repeats += 1
-                    else:
-                        mark = len(trail)
-                        here = (task, args, h, mark, depth, ctx)
-                        alts = alternatives(task, args)
-                        stack.append((alts, item, rest, here, mark, len(steps), len(decs), len(opened)))
-                        tried.append((len(stack), node, after, solutions, run.bounded))
-                elif kind == BIND:
-                    expansions += 1
-                    choices = _late_choices(item, rest, rng)
-                    stack.append((choices, item, rest, None, len(trail), len(steps), len(decs), len(opened)))
-                elif kind == _END:
-                    key = item[1]
-                    n = open_[key] - 1
-                    if n:
-                        open_[key] = n
-                    else:
-                        del open_[key]
-                    opened.append((key, -1))
-                    agenda = rest
-                    continue
-                else:
-                    net = item[1]
-                    ready = [j for j, node in enumerate(net) if not node[1]]
-                    if len(ready) == 1:
-                        agenda = _next_in_sequence(net, ready[0], rest)
-                        continue
-                    choices = _sequence_choices(net, ready, rest, rng)
-                    stack.append((choices, item, rest, None, len(trail), len(steps), len(decs), len(opened)))
-            elif goal is None or goal():
-                solutions += 1
-                yield steps, decs
-            # Take the next alternative of the innermost open choice, backtracking as far as needed.
-            while stack:
-                alts, item, rest, here, mark, n_steps, n_decs, n_opened = stack[-1]
-                if len(trail) > mark:
-                    undo(mark)
-                del steps[n_steps:]
-                del decs[n_decs:]
-                while len(opened) > n_opened:
-                    key, change = opened.pop()
-                    n = open_.get(key, 0) - change
-                    if n:
-                        open_[key] = n
-                    else:
-                        del open_[key]
-                alt = next(alts, None)
-                if alt is None:
-                    if tried and tried[-1][0] == len(stack):
-                        _, node, after, found, bounded = tried.pop()
-                        if found == solutions and bounded == run.bounded:
-                            if len(failed) > _MAX_FAILED:
-                                failed.clear()
-                            failed[node] = after  # keeps `after` alive, so its id stays unique
-                    stack.pop()
-                    continue
-                method, b = alt
-                if method is None:  # a sequence's next task: ``b`` is the agenda it leads to
-                    agenda = b
-                    break
-                if method is _LATE:  # late bindings: ``b`` is (child uid base, method, bindings, agenda)
-                    decs.append((None, b[:2], b[2]))
-                    agenda = b[3]
-                    break
-                if item[3] >= 0:
-                    base = uid
-                    uid += method.size
-                else:
-                    base = 0  # the synthetic task of an initial network: its children are the roots
-                decs.append((item, method, b, base, facts_now(method, b) if method.complex else None))
-                if here[0].recursive:
-                    key = here[:3]
-                    open_[key] = open_.get(key, 0) + 1
-                    opened.append((key, 1))
-                    skip = rest[0][2] if rest is not None and rest[0][0] == _END else rest
-                    rest = ((_END, key, skip, -1, None), rest)
-                agenda = method.expand(b, rest, base, here)
-                break
-            else:
-                return
-    except SearchTimeout:
-        run.timed_out = True
-    finally:
-        run.expansions += expansions
-
-
-# Agenda item closing a recursive task's decomposition: ``(_END, key, next, -1, None)`` where ``next``
-# is the first item after it that is not an END (the continuation, found in O(1) however deep).
-_END = 3
-_MAX_FAILED = 2_000_000  # failed search nodes remembered at most (then forgotten all at once)
-
-
-_LATE = object()  # marks an alternative that completes a method's late bindings
-
-
-def _late_choices(item: tuple, rest: Any, rng: random.Random | None) -> Iterator[tuple]:
-    """The ways to bind a method's next group of late parameters, each with the agenda it leads to."""
-    step, b, uid, ctx = item[1], item[2], item[3], item[4]
-    found = step.binder(b)
-    if rng is not None:
-        found = list(found)
-        rng.shuffle(found)
-    for full in found:
-        yield _LATE, (uid, step.method, full, step.expand(full, rest, uid, ctx))
-
-
-def _next_in_sequence(net: tuple, j: int, rest: Any) -> Any:
-    """The agenda with task ``j`` of a sequence first, then what is left of the sequence, then ``rest``."""
-    item = net[j][0]
-    left = _without(net, j, item[3])
-    return (item, ((SEQUENCE, left, None, -1, None), rest) if left else rest)
-
-
-def _sequence_choices(net: tuple, ready: list[int], rest: Any, rng: random.Random | None) -> Iterator[tuple]:
-    """Which ready task of a sequence goes next (network order, or shuffled)."""
-    if rng is not None:
-        ready = list(ready)
-        rng.shuffle(ready)
-    for j in ready:
-        yield None, _next_in_sequence(net, j, rest)
-
-
-# --- partial order ----------------------------------------------------------------------------------
-#
-# A network is a tuple of ``(item, frozenset of uids of unfinished predecessors)``. Contexts carry three
-# more fields: ``[index of first step, step]`` (once the decomposition has started), method, bindings.
-
-
-def _partial_order(
-    prog: Program,
-    net: tuple,
-    next_uid: int,
-    run: _Run,
-    goal: Callable[[], bool] | None,
-    alternatives: Alternatives,
-    rng: random.Random | None,
-) -> Iterator[tuple[list, list]]:
-    state = prog.state
-    trail = state.trail
-    undo = state.undo
-    facts_now = _facts_now(prog)
-    steps: list = []
-    decs: list = []
-    stack: list = []
-    uid = next_uid
-    deadline = run.deadline
-    expansions = 0
-    try:
-        while True:
-            if net:
-                expansions += 1
-                if deadline is not None and not expansions & 63 and perf_counter() > deadline:
-                    run.timed_out = True
-                    return
-                choices = _choices(net, state, run, alternatives)
-                if rng is not None:
-                    choices = _shuffle_choices(choices, rng)
-                stack.append((choices, net, len(trail), len(steps), len(decs)))
-            elif goal is None or goal():
-                yield steps, decs
-            while stack:
-                choices, net0, mark, n_steps, n_decs = stack[-1]
-                if len(trail) > mark:
-                    undo(mark)
-                del steps[n_steps:]
-                del decs[n_decs:]
-                advanced = False
-                for i, method, b, base in choices:
-                    item = net0[i][0]
-                    if method is None:
-                        opened = _opened(item[4], steps)
-                        if opened is not None and item[1].apply(item[2]):
-                            for cell in opened:
-                                cell[0] = len(steps)
-                                cell[1] = item
-                            steps.append(item)
-                            net = _without(net0, i, item[3])
-                            advanced = True
-                            break
-                        continue
-                    decs.append((item, method, b, uid, facts_now(method, b) if method.complex else None))
-                    here = (*base, [_NEVER, None], method, b)
-                    net = _replace(net0, i, item[3], method.subtasks(b, uid, here), method, uid)
-                    uid += method.size
-                    advanced = True
-                    break
-                if advanced:
-                    break
-                stack.pop()
-            else:
-                return
-    except SearchTimeout:
-        run.timed_out = True
-    finally:
-        run.expansions += expansions
-
-
-def _choices(net: tuple, state: Any, run: _Run, alternatives: Alternatives) -> Iterator[tuple]:
-    """Every way to make progress: apply a ready primitive task, or decompose a ready compound one."""
-    trail = state.trail
-    for i, (item, preds) in enumerate(net):
-        if preds:
-            continue
-        if item[0] == PRIMITIVE:
-            yield i, None, None, None
-            continue
-        task, args, ctx = item[1], item[2], item[4]
-        depth = ctx[4] + 1 if ctx is not None else 1
-        h = trail[-1][2] if trail else 0
-        if run.max_depth and depth > run.max_depth:
-            run.bounded += 1
-            continue
-        if task.recursive and _repeats(ctx, task, args, h):
-            run.cycles += 1
-            continue
-        base = (task, args, h, len(trail), depth, ctx)
-        for m, b in alternatives(task, args):
-            yield i, m, b, base
-
-
-_NEVER = 1 << 62  # the step index of a decomposition that has not started
-
-
-def _opened(ctx: tuple | None, steps: list) -> list[list] | None:
-    """Before a primitive task runs: the decompositions above it that it starts (their first primitive
-    step), or ``None`` if one of their preconditions no longer holds. Other tasks may have run since
-    such a method was chosen, and its precondition must hold right before its first step."""
-    opened = []
-    n = len(steps)
-    while ctx is not None:
-        cell = ctx[6]
-        if cell[0] < n and steps[cell[0]] is cell[1]:
-            break  # started already, and so has everything above it
-        check = ctx[7].check
-        if check is not None and not check(ctx[8]):
-            return None
-        opened.append(cell)
-        ctx = ctx[5]
-    return opened
-
-
-def _shuffle_choices(choices: Iterator[tuple], rng: random.Random) -> Iterator[tuple]:
-    found = list(choices)
-    rng.shuffle(found)
-    return iter(found)
-
-
-def _without(net: tuple, i: int, uid: int) -> tuple:
-    """The network after task ``i`` (``uid``) was done."""
-    return tuple((it, p - {uid}) if uid in p else (it, p) for j, (it, p) in enumerate(net) if j != i)
-
-
-def _replace(net: tuple, i: int, uid: int, subs: tuple, method: CMethod, base: int) -> tuple:
-    """The network after task ``i`` was decomposed into ``subs``: its successors now follow the subtasks."""
-    sinks = frozenset(base + k for k in method.sinks)
-    out = []
-    for j, (it, p) in enumerate(net):
-        if j == i:
-            out.extend((s, frozenset(base + k for k in method.preds[n])) for n, s in enumerate(subs))
-        elif uid in p:
-            out.append((it, (p - {uid}) | sinks))
-        else:
-            out.append((it, p))
-    return tuple(out)
-
-
-def _facts_now(prog: Program) -> Callable[[CMethod, tuple[str, ...]], tuple[Atom, ...]]:
-    """For methods whose preconditions have or/imply/quantifiers: the facts that satisfy them now."""
-
-    def facts(method: CMethod, b: tuple[str, ...]) -> tuple[Atom, ...]:
-        env = dict(zip(method.params, b, strict=True))
-        found = satisfied_facts(method.method.precondition, env, prog.state, prog.universe) or []
-        return tuple(dict.fromkeys(found))
-
-    return facts
 
 
 # --- one-shot wrappers ------------------------------------------------------------------------------

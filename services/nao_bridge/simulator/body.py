@@ -55,6 +55,7 @@ class Task:
     promise: qi.Promise | None = None
     timer: Timer | None = None
     ended: bool = False
+    value: object = None  # what the blocking call returns
 
 
 @dataclass(slots=True)
@@ -96,12 +97,14 @@ class Body:
         return joints
 
     # ---- moving ------------------------------------------------------------------------------------
-    def move(self, method: str, keys: dict[str, list[tuple[float, float]]], *, blocking: bool) -> Task:
+    def move(
+        self, method: str, keys: dict[str, list[tuple[float, float]]], *, blocking: bool, value: object = None
+    ) -> Task:
         """Start ``keys`` (joint → (s, angle), absolute, robot time) after checking every keyframe."""
         now = time.monotonic()
         scaled = {j: [(t * self.sim.scale, a) for t, a in ks] for j, ks in keys.items()}
         self._check(scaled, now)
-        task = Task(next(self._ids), method, set(keys), qi.Promise() if blocking else None)
+        task = Task(next(self._ids), method, set(keys), qi.Promise() if blocking else None, value=value)
         for joint, path in scaled.items():
             if self.stiffness[joint] <= 0.0:
                 continue  # a limp joint does not follow its command
@@ -123,7 +126,7 @@ class Body:
         """Keep the promises of ended tasks; outside the lock, since keeping one can run a caller's callback."""
         for task in tasks:
             if task.promise is not None:
-                task.promise.setValue(None)
+                task.promise.setValue(task.value)
 
     # ---- inside ------------------------------------------------------------------------------------
     def _check(self, keys: dict[str, list[tuple[float, float]]], now: float) -> None:

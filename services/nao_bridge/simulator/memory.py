@@ -62,6 +62,12 @@ class Store:
         with self._lock:
             return self._subscribers.setdefault(name, Subscriber())
 
+    def drop_subscribers(self) -> list[Subscriber]:
+        """Forget the subscribers (the simulator is closing): the ones qi may still hold."""
+        with self._lock:
+            dropped, self._subscribers = list(self._subscribers.values()), {}
+        return dropped
+
 
 @qi.multiThreaded()
 class ALMemory:

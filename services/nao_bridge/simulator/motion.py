@@ -87,12 +87,12 @@ class Motions:
             self.body.stiffness.update(dict.fromkeys(JOINTS, 0.0))
         return future
 
-    def pose(self, method: str, speed: float) -> qi.Future:
+    def pose(self, method: str, speed: float, value: object = None) -> qi.Future:
         """Every joint to the simulator's resting pose (what postures and ``rest`` come to here)."""
         with self.sim.lock:
             seconds = POSTURE_S / number(speed, "maxSpeedFraction", 0.01, 1.0)
             keys = {joint: [(seconds, angle)] for joint, angle in POSE.items()}
-            return self._blocking(self.body.move(method, keys, blocking=True))
+            return self._blocking(self.body.move(method, keys, blocking=True, value=value))
 
     def hand(self, method: str, hand: str, value: float) -> qi.Future:
         if text(hand, "hand") not in ("LHand", "RHand"):
@@ -110,9 +110,8 @@ class Motions:
             raise ValueError(f"posture {name!r} is not one of {', '.join(POSTURES)}")
         with self.sim.lock:
             self.body.stiffness.update(dict.fromkeys(JOINTS, 1.0))  # NAO stiffens to change posture
-            future = self.pose("goToPosture", speed)
             self.posture = name
-        return future.andThen(lambda _: True)
+            return self.pose("goToPosture", speed, value=True)
 
     @staticmethod
     def _blocking(task: Task) -> qi.Future:

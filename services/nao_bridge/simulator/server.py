@@ -14,10 +14,12 @@ angles, stiffness, LED colours, posture, speech).
 
 from __future__ import annotations
 
+import weakref
 from typing import Any, Final
 
 import qi
 
+from services.nao_bridge import qi_runtime
 from services.nao_bridge.simulator.base import Sim, flag, serve, text
 from services.nao_bridge.simulator.body import Body
 from services.nao_bridge.simulator.leds import ALLeds, Lights
@@ -109,8 +111,7 @@ class SimulatedNao:
     def __init__(self, url: str = "tcp://127.0.0.1:0", *, scale: float = 1.0) -> None:
         if scale <= 0:
             raise ValueError("scale must be positive")
-        # qi warns on stderr that no qi.Application exists: none is needed, and errors still show.
-        qi.logging.setLevel(qi.logging.ERROR)
+        qi_runtime.ensure()
         self.sim = Sim(scale)
         self.memory = Store()
         self.voice = Voice(self.sim, self.memory)
@@ -120,8 +121,10 @@ class SimulatedNao:
         self.life = Life()
         self.session = qi.Session()
         self.session.listenStandalone(url)
+        self._served: list[weakref.ref[object]] = []  # qi holds the services: no strong reference here
         for name, service in self._services().items():
             self.session.registerService(name, service)
+            self._served.append(weakref.ref(service))
         self.url: str = self.session.endpoints()[0]
 
     def _services(self) -> dict[str, object]:
@@ -153,9 +156,12 @@ class SimulatedNao:
             }
 
     def close(self) -> None:
-        """Stop serving: clients see their session lost, as when a robot goes away."""
+        """Stop serving: clients see their session lost, as when a robot goes away. Returns once qi has
+        let go of the served objects (``qi_runtime``)."""
         self.session.close()
         self.sim.scheduler.close()
+        held = self._served + [weakref.ref(s) for s in self.memory.drop_subscribers()]
+        qi_runtime.wait_released(held)
 
     def __enter__(self) -> SimulatedNao:
         return self

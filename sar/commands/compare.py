@@ -1,0 +1,146 @@
+"""`sar compare [SCRIPT | --intent I --state k=v ... | --census]`: one script on simulated Misty and NAO.
+
+Runs the script (a JSON file in the paper's format, or the behaviour the planner gives for ``--intent``
+and ``--state``; ``--census``: every distinct behaviour of the tangram model, one after another) on both
+robots' simulators through their bridges' drivers and the shared script runner (``sar/compare.py``), and
+reports per action the calls each robot received, its start and completion times, substitutions and
+skips, and the largest start-time difference. Exit 1 if an action is lost or fails on a robot, or two
+robots start an action more than ``--max-diff`` ms apart; 2 for a script that cannot be read or planned.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+from sar.cli import BAD_INPUT, NO_PLAN, OK
+from sar.commands.behave import add_state_arguments, load_planner, parse_state
+from sar.compare import MAX_START_DIFF, Comparison, as_script, census_scripts, compare, simulated_robots
+from services.planner.behavior import BehaviorError, NoBehavior
+from shared import logs
+from shared.messages import Action, ActionScript
+
+
+class PaperScript(msgspec.Struct, frozen=True):
+    intent: str
+    description: str = ""
+    actionList: tuple[Action, ...] = ()
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("compare", help="run one script on simulated Misty and NAO and compare their timing")
+    p.add_argument("script", nargs="?", type=Path, help="a script in the paper's JSON format")
+    p.add_argument("--intent", help="plan this intent's behaviour (with --state) instead of a file")
+    p.add_argument("--census", action="store_true", help="every distinct behaviour of the model")
+    add_state_arguments(p)
+    p.add_argument("--seed", type=int, default=None, help="--intent: method choices and wordings seed")
+    p.add_argument(
+        "--scale",
+        type=float,
+        default=1.0,
+        help="times every simulated duration (%(default)s; 0.1: 10x faster)",
+    )
+    p.add_argument(
+        "--max-diff", type=float, default=MAX_START_DIFF * 1000, help="ms two starts may differ (%(default)g)"
+    )
+    p.add_argument("--json", action="store_true", help="the full comparison as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    logs.configure("compare", "compare", "error")
+    if sum(map(bool, (args.script, args.intent, args.census))) != 1 or args.scale <= 0:
+        print("error: give one of SCRIPT, --intent or --census, and a positive --scale", file=sys.stderr)
+        return BAD_INPUT
+    try:
+        scripts = _scripts(args)
+    except NoBehavior as err:
+        print(f"error: {err}", file=sys.stderr)
+        return NO_PLAN
+    except (BehaviorError, ValueError, OSError, msgspec.ValidationError, msgspec.DecodeError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return BAD_INPUT
+    results = asyncio.run(_compare_all(scripts, args.scale))
+    bad = 0
+    for c in results:
+        problems = c.problems(args.max_diff / 1000)
+        bad += bool(problems)
+        if args.json:
+            print(json.dumps(c.to_builtins(), ensure_ascii=False))
+        elif not args.census or problems:
+            print(format_comparison(c, problems))
+    if args.census or len(results) > 1:
+        print(summary(results, bad), file=sys.stderr if args.json else sys.stdout)
+    return 1 if bad else OK
+
+
+def _scripts(args: argparse.Namespace) -> Iterable[ActionScript]:
+    if args.census:
+        return (script for _, _, script in census_scripts())
+    if args.intent:
+        planned = load_planner(args).plan(args.intent, parse_state(args.state), args.seed)
+        actions = [Action(a.name, tuple(a.args)) for a in planned.action_list]
+        return [as_script(planned.intent, planned.description, actions)]
+    paper = msgspec.json.decode(args.script.read_bytes(), type=PaperScript)
+    return [as_script(paper.intent, paper.description, paper.actionList)]
+
+
+async def _compare_all(scripts: Iterable[ActionScript], scale: float) -> list[Comparison]:
+    async with simulated_robots(scale) as robots:
+        return [await compare(robots, script, scale) for script in scripts]
+
+
+def format_comparison(c: Comparison, problems: list[str]) -> str:
+    """Per action: each robot's events, times (ms since submission) and calls; then the verdict."""
+    lines = [f"{c.script.intent}: {c.script.description}  (scale {c.scale:g})"]
+    for a in c.actions:
+        diff = "" if a.start_diff is None else f"  Δstart {a.start_diff * 1000:.1f} ms"
+        lines.append(f"  [{a.index}] {a.action.name} {list(a.action.args)}{diff}")
+        for robot, o in a.robots.items():
+            lines.append(
+                f"      {robot:<6}{_times(o.started, o.completed)}  {' → '.join(o.statuses) or 'LOST'}"
+            )
+            if o.substitute:
+                lines.append(f"            substituted by {[(s.name, *s.args) for s in o.substitute]}")
+            if o.skipped:
+                lines.append(f"            skipped: {o.skipped}")
+            if o.error:
+                lines.append(f"            failed: {o.error}")
+            lines += [f"            {raw}" for call in o.calls for raw in call.raw]
+    status = ", ".join(f"{r} {s}" for r, s in c.script_status.items())
+    lines.append(f"  script: {status}; max start difference {c.max_start_diff * 1000:.1f} ms")
+    lines += [f"  PROBLEM: {p}" for p in problems] or ["  consistent"]
+    return "\n".join(lines)
+
+
+def _times(started: float | None, completed: float | None) -> str:
+    def ms(t: float | None) -> str:
+        return "-" if t is None else f"{t * 1000:.1f}"
+
+    return f"start {ms(started):>8} ms  done {ms(completed):>8} ms"
+
+
+def summary(results: list[Comparison], bad: int) -> str:
+    worst = max((c.max_start_diff for c in results), default=0.0)
+    subs: dict[str, dict[str, int]] = {}
+    for c in results:
+        for a in c.actions:
+            for robot, o in a.robots.items():
+                kind = "substituted" if o.substitute else "skipped" if o.skipped else ""
+                if kind:
+                    counts = subs.setdefault(robot, {})
+                    key = f"{kind} {a.action.name}"
+                    counts[key] = counts.get(key, 0) + 1
+    parts: list[Any] = [
+        f"{len(results)} scripts, {bad} inconsistent; max start difference {worst * 1000:.1f} ms"
+    ]
+    for robot, counts in sorted(subs.items()):
+        parts.append(f"{robot}: " + ", ".join(f"{k} x{n}" for k, n in sorted(counts.items())))
+    return "\n".join(parts)

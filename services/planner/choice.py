@@ -1,0 +1,73 @@
+"""Method choice: the order in which a task's alternatives (method, bindings) are tried.
+
+``first`` keeps file order and the state's (deterministic) binding order, ``shuffled`` draws an order
+from a seeded generator, and ``protecting`` wraps either to try last the alternatives that may undo goal
+facts that hold now (a stable reorder, so nothing is ever dropped).
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Callable, Iterator
+
+from services.planner.compile import conjuncts
+from services.planner.model import Formula
+from services.planner.program import CMethod, CTask, Program
+
+Alternatives = Callable[[CTask, tuple[str, ...]], Iterator[tuple[CMethod, tuple[str, ...]]]]
+
+
+def first(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
+    """Methods in file order, each method's bindings in the state's (deterministic) order."""
+    return task.alternatives(args)
+
+
+def shuffled(rng: random.Random) -> Alternatives:
+    """Every applicable (method, binding) pair of a task, in an order drawn from ``rng``."""
+
+    def alternatives(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
+        found = list(task.alternatives(args))
+        rng.shuffle(found)
+        return iter(found)
+
+    return alternatives
+
+
+def protecting(alternatives: Alternatives, prog: Program, goal: Formula) -> Alternatives:
+    """Alternatives reordered so that those whose subtasks (or anything below them) may delete more goal
+    facts that hold now come later (a stable reorder: nothing is dropped, ties keep their order)."""
+    goal_facts: set[tuple[str, ...]] = set()
+    preds: set[str] = set()
+    for lit in conjuncts(goal):
+        if lit.kind == "pos" and not lit.vars:
+            goal_facts.add(lit.formula.args)  # type: ignore[union-attr]
+            preds.add(lit.formula.predicate)  # type: ignore[union-attr]
+    guarded = {t for t in prog.tasks.values() if any(p in preds for m in t.methods for p, _ in m.deletes)}
+    if not guarded:
+        return alternatives
+    relations = prog.state.relations
+
+    def undoes(alt: tuple[CMethod, tuple[str, ...]]) -> int:
+        method, b = alt
+        n = 0
+        for pred, template in method.deletes:
+            if pred not in preds:
+                continue
+            # None: bound below the method (or a late binding not made yet), so any value
+            pattern = [None if t is None else (b[t] if t.__class__ is int else t[0]) for t in template]  # type: ignore[index]
+            if None in pattern:
+                continue  # partly unknown: it might delete any of many facts, which says little
+            fact = tuple(pattern)
+            if fact in goal_facts and fact in relations[pred].facts:
+                n += 1
+        return n
+
+    def reordered(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
+        if task not in guarded:
+            return alternatives(task, args)
+        found = list(alternatives(task, args))
+        if len(found) > 1:
+            found.sort(key=undoes)
+        return iter(found)
+
+    return reordered

@@ -1,0 +1,169 @@
+"""Partial-order search with every interleaving: at each step, choose any task with no unfinished
+predecessor (apply it, or decompose it) and backtrack over that choice too.
+
+A network is a tuple of ``(item, frozenset of uids of unfinished predecessors)``; items are as on the
+agenda (``agenda.py``), and contexts carry three more fields: ``[index of first step, step]`` (once the
+decomposition has started), method, bindings, so that a method's precondition is checked again right
+before its first step (other tasks may have run since it was chosen).
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Callable, Iterator
+from time import perf_counter
+from typing import Any
+
+from services.planner.choice import Alternatives
+from services.planner.compile import SearchTimeout
+from services.planner.explain import facts_now
+from services.planner.limits import Run
+from services.planner.program import PRIMITIVE, CMethod, CTask, Program
+
+
+def run_interleaved(
+    prog: Program,
+    net: tuple,
+    next_uid: int,
+    run: Run,
+    goal: Callable[[], bool] | None,
+    alternatives: Alternatives,
+    rng: random.Random | None,
+) -> Iterator[tuple[list, list]]:
+    state = prog.state
+    trail = state.trail
+    undo = state.undo
+    facts_of = facts_now(prog)
+    steps: list = []
+    decs: list = []
+    stack: list = []
+    uid = next_uid
+    deadline = run.deadline
+    expansions = 0
+    try:
+        while True:
+            if net:
+                expansions += 1
+                if deadline is not None and not expansions & 63 and perf_counter() > deadline:
+                    run.timed_out = True
+                    return
+                choices = _choices(net, state, run, alternatives)
+                if rng is not None:
+                    choices = _shuffle_choices(choices, rng)
+                stack.append((choices, net, len(trail), len(steps), len(decs)))
+            elif goal is None or goal():
+                yield steps, decs
+            while stack:
+                choices, net0, mark, n_steps, n_decs = stack[-1]
+                if len(trail) > mark:
+                    undo(mark)
+                del steps[n_steps:]
+                del decs[n_decs:]
+                advanced = False
+                for i, method, b, base in choices:
+                    item = net0[i][0]
+                    if method is None:
+                        opened = _opened(item[4], steps)
+                        if opened is not None and item[1].apply(item[2]):
+                            for cell in opened:
+                                cell[0] = len(steps)
+                                cell[1] = item
+                            steps.append(item)
+                            net = without(net0, i, item[3])
+                            advanced = True
+                            break
+                        continue
+                    decs.append((item, method, b, uid, facts_of(method, b) if method.complex else None))
+                    here = (*base, [_NEVER, None], method, b)
+                    net = _replace(net0, i, item[3], method.subtasks(b, uid, here), method, uid)
+                    uid += method.size
+                    advanced = True
+                    break
+                if advanced:
+                    break
+                stack.pop()
+            else:
+                return
+    except SearchTimeout:
+        run.timed_out = True
+    finally:
+        run.expansions += expansions
+
+
+def _choices(net: tuple, state: Any, run: Run, alternatives: Alternatives) -> Iterator[tuple]:
+    """Every way to make progress: apply a ready primitive task, or decompose a ready compound one."""
+    trail = state.trail
+    for i, (item, preds) in enumerate(net):
+        if preds:
+            continue
+        if item[0] == PRIMITIVE:
+            yield i, None, None, None
+            continue
+        task, args, ctx = item[1], item[2], item[4]
+        depth = ctx[4] + 1 if ctx is not None else 1
+        h = trail[-1][2] if trail else 0
+        if run.max_depth and depth > run.max_depth:
+            run.bounded += 1
+            continue
+        if task.recursive and _repeats(ctx, task, args, h):
+            run.cycles += 1
+            continue
+        base = (task, args, h, len(trail), depth, ctx)
+        for m, b in alternatives(task, args):
+            yield i, m, b, base
+
+
+_NEVER = 1 << 62  # the step index of a decomposition that has not started
+
+
+def _opened(ctx: tuple | None, steps: list) -> list[list] | None:
+    """Before a primitive task runs: the decompositions above it that it starts (their first primitive
+    step), or ``None`` if one of their preconditions no longer holds. Other tasks may have run since
+    such a method was chosen, and its precondition must hold right before its first step."""
+    opened = []
+    n = len(steps)
+    while ctx is not None:
+        cell = ctx[6]
+        if cell[0] < n and steps[cell[0]] is cell[1]:
+            break  # started already, and so has everything above it
+        check = ctx[7].check
+        if check is not None and not check(ctx[8]):
+            return None
+        opened.append(cell)
+        ctx = ctx[5]
+    return opened
+
+
+def _shuffle_choices(choices: Iterator[tuple], rng: random.Random) -> Iterator[tuple]:
+    found = list(choices)
+    rng.shuffle(found)
+    return iter(found)
+
+
+def without(net: tuple, i: int, uid: int) -> tuple:
+    """The network after task ``i`` (``uid``) was done."""
+    return tuple((it, p - {uid}) if uid in p else (it, p) for j, (it, p) in enumerate(net) if j != i)
+
+
+def _replace(net: tuple, i: int, uid: int, subs: tuple, method: CMethod, base: int) -> tuple:
+    """The network after task ``i`` was decomposed into ``subs``: its successors now follow the subtasks."""
+    sinks = frozenset(base + k for k in method.sinks)
+    out = []
+    for j, (it, p) in enumerate(net):
+        if j == i:
+            out.extend((s, frozenset(base + k for k in method.preds[n])) for n, s in enumerate(subs))
+        elif uid in p:
+            out.append((it, (p - {uid}) | sinks))
+        else:
+            out.append((it, p))
+    return tuple(out)
+
+
+def _repeats(ctx: tuple | None, task: CTask, args: tuple[str, ...], h: int) -> bool:
+    """Whether ``task(args)`` is already open below itself on this branch in the same state (same
+    state hash, see ``state.py``)."""
+    while ctx is not None:
+        if ctx[2] == h and ctx[0] is task and ctx[1] == args:
+            return True
+        ctx = ctx[5]
+    return False
