@@ -121,10 +121,9 @@ class SimulatedNao:
         self.life = Life()
         self.session = qi.Session()
         self.session.listenStandalone(url)
-        self._served: list[weakref.ref[object]] = []  # qi holds the services: no strong reference here
+        self._served: dict[int, weakref.ref[object]] = {}  # qi holds the services: no strong reference here
         for name, service in self._services().items():
-            self.session.registerService(name, service)
-            self._served.append(weakref.ref(service))
+            self._served[self.session.registerService(name, service)] = weakref.ref(service)
         self.url: str = self.session.endpoints()[0]
 
     def _services(self) -> dict[str, object]:
@@ -158,9 +157,11 @@ class SimulatedNao:
     def close(self) -> None:
         """Stop serving: clients see their session lost, as when a robot goes away. Returns once qi has
         let go of the served objects (``qi_runtime``)."""
+        for number in self._served:  # qi lets go of a service when it is unregistered, not on close
+            self.session.unregisterService(number)
         self.session.close()
         self.sim.scheduler.close()
-        held = self._served + [weakref.ref(s) for s in self.memory.drop_subscribers()]
+        held = [*self._served.values(), *(weakref.ref(s) for s in self.memory.drop_subscribers())]
         qi_runtime.wait_released(held)
 
     def __enter__(self) -> SimulatedNao:
