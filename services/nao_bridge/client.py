@@ -128,6 +128,7 @@ class NaoClient:
         self._thread.start()
 
     def close(self) -> None:
+        """Stop reconnecting and close the session (pending calls fail with :class:`NaoCallError`)."""
         self._closing.set()
         self._lost.set()
         if self._thread.is_alive():

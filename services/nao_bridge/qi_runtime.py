@@ -1,14 +1,15 @@
 """qi's process-wide rules, and the one helper that keeps them: qi must hold no Python object of ours
 when the interpreter finalises.
 
-qi (libqi-python 3.1.5) lets go of Python objects on its own event-loop threads: a served object when its
-session closes, a callback when its future is done. If that happens while Python finalises, the thread
-cannot take the GIL, is ended from under C++ and the process aborts ("terminate called without an active
-exception", exit 134; seen in about one test run in ten under load, with a gdb backtrace through
-``qi::BoundObject::~BoundObject``). A ``qi.Application``, whose ``atexit`` hook stops qi's threads, is no
-cure: its destructor joins those threads while holding the GIL they wait for, and the process hangs.
-So whoever hands qi a Python object (the client its callbacks, the simulator its services) keeps a weak
-reference to it and, on close, waits with :func:`wait_released` until qi has dropped it.
+qi (libqi-python 3.1.5) lets go of Python objects on its own event-loop threads: a service when it is
+unregistered (not when its session closes), a callback when its future is done with it. If that happens
+while Python finalises, the thread cannot take the GIL, is ended from under C++ and the process aborts
+("terminate called without an active exception", exit 134: about one test run in ten under load, the
+gdb backtrace through ``qi::BoundObject::~BoundObject``). A ``qi.Application``, whose ``atexit`` hook
+stops qi's threads, is no cure: its destructor joins those threads while holding the GIL they wait for,
+and the process hangs. So whoever hands qi a Python object (the client its callbacks, the simulator its
+services) keeps a weak reference to it and, on close, waits with :func:`wait_released` until qi has
+dropped it. (An object qi never lets go of, such as an ALMemory subscriber served to a client, is safe.)
 """
 
 from __future__ import annotations

@@ -41,14 +41,18 @@ def run_agenda(
     steps: list = []
     decs: list = []
     stack: list = []
-    # Open decompositions of recursive tasks on this branch, (task, args, state hash) -> count, so a
-    # cycle is found in O(1) however deep the recursion; `opened` undoes its changes on backtracking.
-    open_: dict[tuple, int] = {}
-    opened: list[tuple[tuple, int]] = []
+    # Open decompositions of recursive tasks on this branch, (task, args, state hash) -> [count, depth
+    # of the outermost], so a cycle is found in O(1) however deep the recursion; `opened` undoes its
+    # changes on backtracking.
+    open_: dict[tuple, list[int]] = {}
+    opened: list[tuple[tuple, int, int]] = []
     # Search nodes (task, args, state hash, continuation) whose every alternative failed; the same node
-    # met again elsewhere fails too. `tried` holds the open ones, by stack height.
+    # met again elsewhere fails too. `tried` holds the open ones, by stack height. A failure that a
+    # cycle cut against an ancestor above the node helped to cause depends on those ancestors, so it
+    # is not remembered: `taint` is the shallowest such ancestor depth seen below the open choices.
     failed: dict[tuple, Any] = {}
     tried: list[tuple] = []
+    taint = _UNTAINTED
     solutions = 0
     uid = next_uid
     max_depth = run.max_depth
@@ -78,6 +82,9 @@ def run_agenda(
                         run.bounded += 1
                     elif task.recursive and (task, args, h) in open_:
                         run.cycles += 1
+                        outer = open_[(task, args, h)][1]
+                        if outer < taint:
+                            taint = outer
                     elif node in failed:
                         run.repeats += 1
                     else:
@@ -85,19 +92,19 @@ def run_agenda(
                         here = (task, args, h, mark, depth, ctx)
                         alts = alternatives(task, args)
                         stack.append((alts, item, rest, here, mark, len(steps), len(decs), len(opened)))
-                        tried.append((len(stack), node, after, solutions, run.bounded))
+                        tried.append((len(stack), node, after, solutions, run.bounded, taint, depth))
+                        taint = _UNTAINTED
                 elif kind == BIND:
                     expansions += 1
                     choices = _late_choices(item, rest, rng)
                     stack.append((choices, item, rest, None, len(trail), len(steps), len(decs), len(opened)))
                 elif kind == _END:
                     key = item[1]
-                    n = open_[key] - 1
-                    if n:
-                        open_[key] = n
-                    else:
+                    entry = open_[key]
+                    opened.append((key, -1, entry[1]))
+                    entry[0] -= 1
+                    if not entry[0]:
                         del open_[key]
-                    opened.append((key, -1))
                     agenda = rest
                     continue
                 else:
@@ -119,20 +126,24 @@ def run_agenda(
                 del steps[n_steps:]
                 del decs[n_decs:]
                 while len(opened) > n_opened:
-                    key, change = opened.pop()
-                    n = open_.get(key, 0) - change
-                    if n:
-                        open_[key] = n
+                    key, change, outer = opened.pop()
+                    entry = open_.get(key)
+                    if entry is None:
+                        open_[key] = [1, outer]  # undoing the close of the last open occurrence
                     else:
-                        del open_[key]
+                        entry[0] -= change
+                        if not entry[0]:
+                            del open_[key]
                 alt = next(alts, None)
                 if alt is None:
                     if tried and tried[-1][0] == len(stack):
-                        _, node, after, found, bounded = tried.pop()
-                        if found == solutions and bounded == run.bounded:
+                        _, node, after, found, bounded, saved, depth = tried.pop()
+                        if found == solutions and bounded == run.bounded and taint >= depth:
                             if len(failed) > _MAX_FAILED:
                                 failed.clear()
                             failed[node] = after  # keeps `after` alive, so its id stays unique
+                        if saved < taint:
+                            taint = saved
                     stack.pop()
                     continue
                 method, b = alt
@@ -151,8 +162,12 @@ def run_agenda(
                 decs.append((item, method, b, base, facts_of(method, b) if method.complex else None))
                 if here[0].recursive:
                     key = here[:3]
-                    open_[key] = open_.get(key, 0) + 1
-                    opened.append((key, 1))
+                    entry = open_.get(key)
+                    if entry is None:
+                        open_[key] = [1, here[4]]
+                    else:
+                        entry[0] += 1
+                    opened.append((key, 1, here[4]))
                     skip = rest[0][2] if rest is not None and rest[0][0] == _END else rest
                     rest = ((_END, key, skip, -1, None), rest)
                 agenda = method.expand(b, rest, base, here)
@@ -169,6 +184,7 @@ def run_agenda(
 # is the first item after it that is not an END (the continuation, found in O(1) however deep).
 _END = 3
 _MAX_FAILED = 2_000_000  # failed search nodes remembered at most (then forgotten all at once)
+_UNTAINTED = 1 << 30  # no cycle cut against an ancestor
 
 
 _LATE = object()  # marks an alternative that completes a method's late bindings

@@ -161,8 +161,10 @@ class SimulatedNao:
             self.session.unregisterService(number)
         self.session.close()
         self.sim.scheduler.close()
-        held = [*self._served.values(), *(weakref.ref(s) for s in self.memory.drop_subscribers())]
-        qi_runtime.wait_released(held)
+        # An ALMemory subscriber handed to a client stays with qi for good (seen with 3.1.5), which is
+        # harmless: it is never let go on a qi thread. So only the services are waited for.
+        self.memory.drop_subscribers()
+        qi_runtime.wait_released(self._served.values())
 
     def __enter__(self) -> SimulatedNao:
         return self
