@@ -611,3 +611,15 @@ def test_late_bindings_of_a_method_after_an_empty_one_stay_its_own():
     assert r.plan is not None
     by_method = {d.method: d.bindings for d in r.plan.decompositions}
     assert by_method["nothing"] == {} and by_method["serve-one"] == {"?c": "c2", "?p": "shelf"}
+
+
+def test_failure_memory_never_turns_a_solvable_problem_into_no_plan():
+    # This IPC problem has plans. A failure that a cycle cut helped to cause depends on the branch it
+    # happened on; remembering it anyway once made the search give up here with NO_PLAN in under 1 s.
+    folder = need(IPC2020 / "total-order" / "Minecraft-Player")
+    d = load_domain(folder / "domain.hddl")
+    p = load_problem(folder / "p-003-003-006-006.hddl")
+    r = plan(d, p, timeout=2)
+    assert r.status is not Status.NO_PLAN, r.reason
+    if r.plan is not None:
+        assert verify(d, p, r.plan) == []

@@ -47,12 +47,14 @@ def run_agenda(
     open_: dict[tuple, list[int]] = {}
     opened: list[tuple[tuple, int, int]] = []
     # Search nodes (task, args, state hash, continuation) whose every alternative failed; the same node
-    # met again elsewhere fails too. `tried` holds the open ones, by stack height. A failure that a
-    # cycle cut against an ancestor above the node helped to cause depends on those ancestors, so it
-    # is not remembered: `taint` is the shallowest such ancestor depth seen below the open choices.
+    # met again elsewhere fails too. `tried` holds the open ones, by stack height. Every occurrence of
+    # a node lies below the same ancestors down to the outermost node of the tail chain that ends in
+    # its continuation (depth `x0`); a failure that a cycle cut against an ancestor between that one and
+    # the node helped to cause depends on the path, so it is not remembered. `cuts` holds the depths of
+    # the ancestors that cycle cuts below the open choice were made against.
     failed: dict[tuple, Any] = {}
     tried: list[tuple] = []
-    taint = _UNTAINTED
+    cuts: set[int] | None = None
     solutions = 0
     uid = next_uid
     max_depth = run.max_depth
@@ -83,8 +85,10 @@ def run_agenda(
                     elif task.recursive and (task, args, h) in open_:
                         run.cycles += 1
                         outer = open_[(task, args, h)][1]
-                        if outer < taint:
-                            taint = outer
+                        if cuts is None:
+                            cuts = {outer}
+                        else:
+                            cuts.add(outer)
                     elif node in failed:
                         run.repeats += 1
                     else:
@@ -92,8 +96,9 @@ def run_agenda(
                         here = (task, args, h, mark, depth, ctx)
                         alts = alternatives(task, args)
                         stack.append((alts, item, rest, here, mark, len(steps), len(decs), len(opened)))
-                        tried.append((len(stack), node, after, solutions, run.bounded, taint, depth))
-                        taint = _UNTAINTED
+                        x0 = rest[0][3] if rest is not None and rest[0][0] == _END else depth
+                        tried.append((len(stack), node, after, solutions, run.bounded, cuts, depth, x0))
+                        cuts = None
                 elif kind == BIND:
                     expansions += 1
                     choices = _late_choices(item, rest, rng)
@@ -137,13 +142,13 @@ def run_agenda(
                 alt = next(alts, None)
                 if alt is None:
                     if tried and tried[-1][0] == len(stack):
-                        _, node, after, found, bounded, saved, depth = tried.pop()
-                        if found == solutions and bounded == run.bounded and taint >= depth:
+                        _, node, after, found, bounded, saved, depth, x0 = tried.pop()
+                        safe = cuts is None or not any(x0 < d < depth for d in cuts)
+                        if safe and found == solutions and bounded == run.bounded:
                             if len(failed) > _MAX_FAILED:
                                 failed.clear()
                             failed[node] = after  # keeps `after` alive, so its id stays unique
-                        if saved < taint:
-                            taint = saved
+                        cuts = _merge_cuts(saved, cuts, depth)
                     stack.pop()
                     continue
                 method, b = alt
@@ -168,8 +173,10 @@ def run_agenda(
                     else:
                         entry[0] += 1
                     opened.append((key, 1, here[4]))
-                    skip = rest[0][2] if rest is not None and rest[0][0] == _END else rest
-                    rest = ((_END, key, skip, -1, None), rest)
+                    if rest is not None and rest[0][0] == _END:
+                        rest = ((_END, key, rest[0][2], rest[0][3], None), rest)
+                    else:
+                        rest = ((_END, key, rest, here[4], None), rest)
                 agenda = method.expand(b, rest, base, here)
                 break
             else:
@@ -180,11 +187,22 @@ def run_agenda(
         run.expansions += expansions
 
 
-# Agenda item closing a recursive task's decomposition: ``(_END, key, next, -1, None)`` where ``next``
-# is the first item after it that is not an END (the continuation, found in O(1) however deep).
+# Agenda item closing a recursive task's decomposition: ``(_END, key, next, x0, None)`` where ``next``
+# is the first item after it that is not an END (the continuation, found in O(1) however deep) and
+# ``x0`` the depth of the outermost decomposition of the tail chain that ends in that continuation.
 _END = 3
 _MAX_FAILED = 2_000_000  # failed search nodes remembered at most (then forgotten all at once)
-_UNTAINTED = 1 << 30  # no cycle cut against an ancestor
+
+
+def _merge_cuts(outer: set[int] | None, inner: set[int] | None, depth: int) -> set[int] | None:
+    """The cut depths an enclosing choice inherits from a finished one at ``depth``: only those above
+    it (the others were ancestors inside the finished subtree)."""
+    if not inner:
+        return outer
+    above = {d for d in inner if d < depth}
+    if not above:
+        return outer
+    return above if outer is None else outer | above
 
 
 _LATE = object()  # marks an alternative that completes a method's late bindings
