@@ -164,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tracks", default=",".join(TRACKS), help="comma-separated tracks")
     ap.add_argument("--set", type=Path, default=DEFAULT_SET, help="the ipc2020 benchmark folder")
     ap.add_argument("--out", type=Path, default=RESULTS / "ipc.md")
+    ap.add_argument("--resume", action="store_true", help="keep the rows of an interrupted run (<out>.jsonl)")
     ap.add_argument("--one", nargs=2, metavar=("DOMAIN", "PROBLEM"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.one:
@@ -175,23 +176,42 @@ def main(argv: list[str] | None = None) -> int:
     todo = problems(
         args.set, [t for t in args.tracks.split(",") if t], [d for d in args.domains.split(",") if d]
     )
-    rows = _run_all(todo, args.timeout, args.jobs)
-    report = _report(rows, args.timeout, args.jobs)
+    log = args.out.with_suffix(".jsonl")
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    done = _load_rows(log) if args.resume else []
+    if not args.resume:
+        log.write_text("")
+    rows = _run_all(todo, args.timeout, args.jobs, done, log)
+    report = _report(rows, args.timeout, args.jobs)
     args.out.write_text(report)
     args.out.with_suffix(".json").write_text(json.dumps(rows, indent=1))
     print(report)
     return 0
 
 
-def _run_all(todo: list[tuple[str, str, Path, Path]], timeout: float, jobs: int) -> list[dict]:
-    rows: list[dict] = []
+def _load_rows(log: Path) -> list[dict]:
+    if not log.exists():
+        return []
+    return [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+
+
+def _run_all(
+    todo: list[tuple[str, str, Path, Path]], timeout: float, jobs: int, done: list[dict], log: Path
+) -> list[dict]:
+    """Run every problem of ``todo`` not already in ``done``. Each finished row is appended to ``log``
+    at once, so an interrupted run can be resumed with ``--resume``."""
+    rows: list[dict] = list(done)
+    seen = {(r["track"], r["domain"], r["problem"]) for r in done}
+    lock = threading.Lock()
 
     def one(job: tuple[str, str, Path, Path]) -> dict:
         track, dom, dfile, pfile = job
         row = run_subprocess(dfile, pfile, timeout)
         row.update(track=track, domain=dom, problem=pfile.name)
-        rows.append(row)
+        with lock:
+            rows.append(row)
+            with log.open("a") as out:
+                out.write(json.dumps(row) + "\n")
         valid = {True: "valid", False: "INVALID", None: ""}[row.get("valid")]
         total = row["parse"] + row["search"]
         note = row.get("reason", "") if row["status"] != "solved" else valid
@@ -201,10 +221,11 @@ def _run_all(todo: list[tuple[str, str, Path, Path]], timeout: float, jobs: int)
         )
         return row
 
+    left = [job for job in todo if (job[0], job[1], job[3].name) not in seen]
     with ThreadPoolExecutor(max_workers=max(jobs, 1)) as pool:
-        list(pool.map(one, todo))
-    order = {job[3].name + job[1] + job[0]: i for i, job in enumerate(todo)}
-    return sorted(rows, key=lambda r: order[r["problem"] + r["domain"] + r["track"]])
+        list(pool.map(one, left))
+    order = {(job[0], job[1], job[3].name): i for i, job in enumerate(todo)}
+    return sorted(rows, key=lambda r: order.get((r["track"], r["domain"], r["problem"]), len(order)))
 
 
 def _report(rows: list[dict], timeout: float, jobs: int) -> str:

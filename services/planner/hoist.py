@@ -66,6 +66,7 @@ class Hoister:
         for a in domain.actions:
             adds, dels = effect_predicates(a.effect)
             self.changed |= adds | dels
+        self._action_demands: dict[int, list[Lit]] = {}  # by id of a subtask of the domain
         self.reach = self._reach()
         self.may_delete = self._may_delete()
         self.start: dict[str, frozenset[Template]] = {t: frozenset() for t in self.methods}
@@ -126,10 +127,15 @@ class Hoister:
     def _demands(self, sub: Subtask, fresh: itertools.count) -> list[Lit]:
         action = self.actions.get(sub.name)
         if action is not None:
-            if len(action.params) != len(sub.args):
-                return []
-            mapping = {p.name: t for p, t in zip(action.params, sub.args, strict=True)}
-            return conjuncts(substitute(action.precondition, mapping, fresh))
+            # An action's demands never change while the fixpoint runs: work them out once per subtask.
+            found = self._action_demands.get(id(sub))
+            if found is None:
+                found = []
+                if len(action.params) == len(sub.args):
+                    mapping = {p.name: t for p, t in zip(action.params, sub.args, strict=True)}
+                    found = conjuncts(substitute(action.precondition, mapping, fresh))
+                self._action_demands[id(sub)] = found
+            return found
         if sub.name in self.start and all(len(m.task_args) == len(sub.args) for m in self.methods[sub.name]):
             return [_instance(t, sub.args) for t in sorted(self.start[sub.name], key=repr)]
         return []
