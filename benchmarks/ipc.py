@@ -20,7 +20,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_SET = Path("/work/shared/benchmarks/ipc2020")
+DEFAULT_SET = ROOT.parent / "shared" / "benchmarks" / "ipc2020"
 RESULTS = ROOT / "benchmarks" / "results"
 TRACKS = ("total-order", "partial-order")
 VERIFY_GRACE = 60.0  # seconds past the limit a worker may take to verify its plan before it is killed
