@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from ipc import VERIFY_GRACE, deep_call  # noqa: E402  (the sibling benchmark's verifier helpers)
 
-IPC = Path("/work/shared/benchmarks/ipc2020/total-order")
+IPC = Path(__file__).resolve().parent.parent.parent / "shared" / "benchmarks" / "ipc2020" / "total-order"
 RESULTS = ROOT / "benchmarks" / "results"
 DOMAINS = ("Blocksworld-GTOHP", "Childsnack")
 # What the ports' multigoal sets from the problem's goal dict (as in their benchmarking.py).

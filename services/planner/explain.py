@@ -64,7 +64,7 @@ def _decomposition(
     item, method, bindings, first, facts = record
     bindings = late.get((first, method), bindings)
     if facts is None:
-        facts = _facts(method.facts, bindings)
+        facts = bound_facts(method.facts, bindings)
     children = tuple([ids[u] for u in range(first, first + method.size)])
     return Decomposition(
         ids[item[3]],
@@ -77,7 +77,7 @@ def _decomposition(
     )
 
 
-def _facts(templates: Sequence[tuple[str, tuple]], values: Sequence[str]) -> tuple[Atom, ...]:
+def bound_facts(templates: Sequence[tuple[str, tuple]], values: Sequence[str]) -> tuple[Atom, ...]:
     """The positive atoms of a literal-only precondition under the binding that satisfied it (each of
     them held, so they follow from the binding alone)."""
     return tuple(

@@ -71,6 +71,8 @@ class CMethod:
         "check",
         "deletes",
         "facts",
+        "facts_seen",
+        "late",
     )
 
     def __init__(self, method: Method, index: int) -> None:
@@ -92,6 +94,8 @@ class CMethod:
         # The positive atoms of a literal-only precondition, as templates like ``deletes``: under the
         # chosen bindings they are the facts that satisfied it.
         self.facts: tuple[tuple[str, tuple[int | tuple[str], ...]], ...] = ()
+        self.facts_seen: dict[tuple[str, ...], tuple[Atom, ...]] = {}  # ``facts`` by bindings (static.py)
+        self.late = False  # whether some parameters are bound late, right before a later subtask
 
 
 class LateStep:
@@ -207,6 +211,7 @@ class Program:
             raise HddlError(Diagnostic(f"method '{m.name}' has the wrong number of task arguments", m.pos))
         order = m.network.linear() if self.total_order else None
         groups = _late_groups(m, order) if order is not None else []
+        cm.late = bool(groups)
         late = frozenset(v for _, names in groups for v in names)
         hard, soft = self.hoister.conditions(m)
         lits = conjuncts(m.precondition) + conjuncts(m.network.constraints)

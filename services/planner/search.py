@@ -10,7 +10,8 @@ subtask's demands can already prune them. Partial-order networks are first searc
 network's tasks in any order its ordering allows, one whole subtree after another: fast, and every plan
 found is valid); if that finds nothing, with every interleaving, choosing among the tasks with no
 unfinished predecessor and backtracking over that choice too. The state is changed in place and
-restored from its trail on backtracking.
+restored from its trail on backtracking. A domain whose actions have no effects (the behaviour models)
+is searched by walking its task tree instead (``static.py``): same first plans, far less work.
 
 Method choice: ``first`` takes methods in file order and bindings in the state's (deterministic) order;
 when the problem has a goal, alternatives that may undo goal facts holding now go after the others.
@@ -55,6 +56,7 @@ from services.planner.model import (
 )
 from services.planner.plan import Plan, PlanResult, Status
 from services.planner.program import COMPOUND, SEQUENCE, CMethod, CTask, Program
+from services.planner.static import walk, walkable
 
 STRATEGIES = ("first", "random")
 
@@ -64,7 +66,8 @@ Alternatives = Callable[[CTask, tuple[str, ...]], Iterator[tuple[CMethod, tuple[
 class Planner:
     """A domain and its objects compiled once, for many searches over different states and tasks."""
 
-    def __init__(self, domain: Domain, objects: Iterable[Param] = ()) -> None:
+    def __init__(self, domain: Domain, objects: Iterable[Param] = (), *, tree_walk: bool = True) -> None:
+        """``tree_walk=False`` keeps an effect-free domain on the agenda search (to compare the two)."""
         self.domain = domain
         self.objects = tuple(objects)
         self._all_linear = all(m.network.linear() is not None for m in domain.methods)
@@ -73,6 +76,7 @@ class Planner:
         self._networks: dict[Any, tuple[TaskNetwork, tuple[Subtask, ...] | None]] = {}
         self._epoch = 0
         self.program(True)  # the interleaving program is compiled when a search first needs it
+        self._walkable = tree_walk and walkable(self.program(True))
 
     def program(self, total_order: bool) -> Program:
         """The domain compiled for agenda search (total-order methods hoist their leading actions,
@@ -104,12 +108,16 @@ class Planner:
         rng = random.Random(seed) if strategy == "random" else None
         # The search allocates millions of small acyclic tuples (freed by reference counting); the
         # cyclic collector would walk them over and over, so it pauses until the search is done.
+        roots = self._walk_roots(tasks) if self._walkable and goal is None and not params else None
         collecting = gc.isenabled()
         gc.disable()
         try:
-            plans = self._plans(facts, tasks, run, goal, params, rng)
-            found = next(plans, None)
-            plans.close()  # settles the search's counters
+            if roots is not None:
+                found = self._walk(facts, roots, run, rng)
+            else:
+                plans = self._plans(facts, tasks, run, goal, params, rng)
+                found = next(plans, None)
+                plans.close()  # settles the search's counters
         finally:
             if collecting:
                 gc.enable()
@@ -144,6 +152,37 @@ class Planner:
                 return
 
     # -- one search --
+    def _walk_roots(
+        self, tasks: Sequence[Subtask] | TaskNetwork
+    ) -> list[tuple[CTask, tuple[str, ...]]] | None:
+        """The roots of an effect-free tree walk: ground compound tasks in one order (else ``None``)."""
+        key = ("walk", tasks if isinstance(tasks, TaskNetwork) else tuple(tasks))
+        try:
+            return self._cache[key]
+        except KeyError:
+            pass
+        network, order = self._prepared(tasks)
+        prog = self.program(True)
+        refs = [prog.ref(s) for s in network.subtasks]
+        ground = not any(is_var(a) for s in network.subtasks for a in s.args)
+        walkable = order == network.subtasks and ground and all(k == COMPOUND for k, _ in refs)
+        roots = [(r, s.args) for s, (_, r) in zip(network.subtasks, refs, strict=True)] if walkable else None
+        self._cache[key] = roots
+        return roots
+
+    def _walk(
+        self,
+        facts: Iterable[Atom],
+        roots: list[tuple[CTask, tuple[str, ...]]],
+        run: Run,
+        rng: random.Random | None,
+    ) -> Plan | None:
+        prog = self.program(True)
+        prog.state.reset([(a.predicate, a.args) for a in facts])
+        prog.gen.ns["DEADLINE"][0] = run.deadline if run.deadline is not None else math.inf
+        self._epoch += 1  # a suspended agenda search of this Planner is now stale
+        return walk(prog, roots, run, rng)
+
     def _plans(
         self,
         facts: Iterable[Atom],

@@ -114,7 +114,8 @@ class State:
         predicates no formula mentions are dropped, since nothing could ever read them."""
         self.trail.clear()
         for rel in self.relations.values():
-            rel.clear()
+            if rel.facts:
+                rel.clear()
         relations = self.relations
         for name, args in facts:
             rel = relations.get(name)
