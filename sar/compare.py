@@ -158,13 +158,14 @@ def _outcome_builtins(o: Outcome) -> dict[str, Any]:
 
 # ---- instrumentation -------------------------------------------------------------------------------
 class ScaledClock:
-    """The loop's time, with every sleep (``Pause``, timeouts) ``scale`` times as long."""
+    """Simulated time for the runners: it runs ``1 / scale`` times as fast as the loop's, so every sleep
+    (``Pause``, timeouts) takes ``scale`` times as long in wall time and due times stay consistent."""
 
     def __init__(self, scale: float) -> None:
         self.scale = scale
 
     def time(self) -> float:
-        return asyncio.get_running_loop().time()
+        return asyncio.get_running_loop().time() / self.scale
 
     async def sleep(self, seconds: float) -> None:
         await asyncio.sleep(max(0.0, seconds * self.scale))
@@ -264,15 +265,18 @@ class Robot:
 
 
 @asynccontextmanager
-async def simulated_robots(scale: float = 1.0, robots: Sequence[str] = ROBOTS) -> AsyncIterator[list[Robot]]:
-    """Start each robot's simulator on a free loopback port, its client, driver and runner."""
+async def simulated_robots(
+    scale: float = 1.0, robots: Sequence[str] = ROBOTS, urls: Mapping[str, str] | None = None
+) -> AsyncIterator[list[Robot]]:
+    """Start each robot's simulator on a free loopback port (or connect to the one ``urls`` names, e.g.
+    a simulator in a process of its own, started at the same ``scale``), its client, driver and runner."""
     if scale <= 0:
         raise ValueError("scale must be positive")
     origin = Origin(service="sar-compare", instance="compare")
     async with AsyncExitStack() as stack:
         made: list[Robot] = []
         for name in robots:
-            driver = await (_misty if name == "misty" else _nao)(stack, scale)
+            driver = await (_misty if name == "misty" else _nao)(stack, scale, (urls or {}).get(name))
             made.append(Robot(name, RecordingDriver(driver)))
         tasks = []
         for robot in made:
@@ -303,7 +307,7 @@ def _collect(robot: Robot, event: Event) -> None:
         robot.done.set()
 
 
-async def _misty(stack: AsyncExitStack, scale: float) -> Driver:
+async def _misty(stack: AsyncExitStack, scale: float, url: str | None = None) -> Driver:
     from services.misty_bridge.client import MistyClient
     from services.misty_bridge.mapping import MistyDriver, Timing
     from services.misty_bridge.simulator.server import MistySim, start
@@ -313,9 +317,11 @@ async def _misty(stack: AsyncExitStack, scale: float) -> Driver:
             _note_raw(f"POST {path} {dict(body or {})}")
             return await super().call(path, body, **kw)
 
-    running = await start(MistySim(speed=1 / scale))
-    stack.push_async_callback(running.close)
-    client = Client(running.url)
+    if url is None:
+        running = await start(MistySim(speed=1 / scale))
+        stack.push_async_callback(running.close)
+        url = running.url
+    client = Client(url)
     await client.start()
     stack.push_async_callback(client.close)
     await asyncio.wait_for(client.subscribed.wait(), 10)
@@ -323,17 +329,18 @@ async def _misty(stack: AsyncExitStack, scale: float) -> Driver:
     return MistyDriver(client, Timing(look=t.look * scale, tilt=t.tilt * scale, point=t.point * scale))
 
 
-async def _nao(stack: AsyncExitStack, scale: float) -> Driver:
+async def _nao(stack: AsyncExitStack, scale: float, url: str | None = None) -> Driver:
     from services.nao_bridge.client import NaoClient
     from services.nao_bridge.driver import NaoDriver, prepare
     from services.nao_bridge.simulator.server import SimulatedNao
 
-    nao = stack.enter_context(SimulatedNao(scale=scale))
-    client = NaoClient(nao.url, on_connect=prepare)
+    if url is None:
+        url = stack.enter_context(SimulatedNao(scale=scale)).url
+    client = NaoClient(url, on_connect=prepare)
     client.start()
     stack.callback(client.close)
     if not await asyncio.to_thread(client.wait_connected, 20.0):
-        raise RuntimeError(f"the simulated NAO at {nao.url} did not accept a session")
+        raise RuntimeError(f"the NAO at {url} did not accept a session")
     return NaoDriver(_NaoCalls(client))
 
 

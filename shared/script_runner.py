@@ -7,11 +7,15 @@ answers the capabilities query with :meth:`ScriptRunner.capabilities`.
 
 Timing (``shared/DESIGN.md``, "Execution on robots"), the same on every robot
 -----------------------------------------------------------------------------
-- Actions start in ``actionList`` order, each without waiting for the one before to complete. The runner
-  awaits only the *sending* of a command (so commands reach the robot in order), never its completion.
-- ``Pause`` waits its milliseconds (0–10000, the ontology's range) before the next action starts; the
-  runner does it, the driver never sees it.
-- Speech queues: a ``SayText`` that starts while speech is playing waits until that speech ends, then
+- Actions are due on the script's own clock: an action is due when the script starts plus the ``Pause``
+  milliseconds before it (0–10000 each, the ontology's range; the runner keeps them, the driver never
+  sees a Pause). At its due time an action's command goes out without waiting for the one before to
+  complete, or even to be taken: how fast a robot answers never delays what follows, so two robots
+  given one script start each action at the same moments.
+- Commands for one part of the robot go out in ``actionList`` order, each once the one before on that part
+  was taken (``CHANNELS``: voice, head, arms, eyes), so a robot never receives two head moves in the
+  wrong order; different parts go out side by side.
+- Speech queues: a ``SayText`` that is due while speech is playing waits until that speech ends, then
   speaks (the runner keeps this queue, so a driver is asked to speak only when the robot is silent).
   Actions after it do not wait. Its ``started`` event comes when it is really spoken.
 - A script has ``finished`` when every action has completed as the robot reports it (speech on its TTS
@@ -100,6 +104,15 @@ METHODS: Final = {
     "TiltHead": "tilt_head",
 }
 """The driver method that performs each ontology action (``Pause`` is the runner's own)."""
+
+CHANNELS: Final = {
+    "SayText": "voice",
+    "LookInDirection": "head",
+    "TiltHead": "head",
+    "PointAt": "arms",
+    "SetEyes": "eyes",
+}
+"""The part of the robot each action commands: one part's commands go out one at a time, in order."""
 
 SHUTDOWN: Final = "shutdown"
 
@@ -273,7 +286,8 @@ class _Run:
     task: asyncio.Task[None] | None = None
     stop: tuple[ScriptStatus, str] | None = None
     tasks: list[asyncio.Task[None]] = field(default_factory=list)
-    speech: asyncio.Task[None] | None = None  # the last speech, done when it has been heard
+    # per channel, the turn of its last command: done when the next may go (speech: once heard)
+    turns: dict[str, asyncio.Future[None]] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
 
 
@@ -430,31 +444,40 @@ class ScriptRunner:
     # ---- one script --------------------------------------------------------------------------------
     async def _execute(self, run: _Run) -> None:
         try:
+            due = self.clock.time()  # when the next action is due, on the script's own clock
             for index, action in enumerate(run.script.actionList):
-                await self._step(run, index, action)
+                pause = self._step(run, index, action)
+                if pause is None:
+                    continue
+                await asyncio.sleep(0)  # the commands due before it go out (and report) first
+                report = _Report(self, run, index, action.name)
+                report.started()
+                due += pause
+                await self.clock.sleep(due - self.clock.time())
+                report.emit("completed")
             await asyncio.gather(*run.tasks, return_exceptions=True)
         finally:
             for task in run.tasks:
                 task.cancel()
             await asyncio.gather(*run.tasks, return_exceptions=True)
 
-    async def _step(self, run: _Run, index: int, action: Action) -> None:
+    def _step(self, run: _Run, index: int, action: Action) -> float | None:
+        """Check ``action`` and send its commands in a task of their own; a valid Pause's seconds, else None."""
         report = _Report(self, run, index, action.name)
         if action.name not in self._specs:
             report.emit("skipped", reason=f"{action.name} is not an ontology action")
-            return
+            return None
         problem = _problem(action, self._specs[action.name])
         if problem:
             report.failed(f"bad arguments: {problem}")
-            return
+            return None
         if action.name == "Pause":
-            report.started()
-            await self.clock.sleep(int(action.args[0]) / 1000)
-            report.emit("completed")
-            return
+            return int(action.args[0]) / 1000
         calls = self._calls(action, report)
-        if calls:
-            await self._start(run, report, calls)
+        if calls:  # each call takes its turn on its channel now, so the channels keep actionList order
+            turns = [self._take_turn(run, call) for call in calls]
+            self._spawn(run, self._start(run, report, calls, turns))
+        return None
 
     def _calls(self, action: Action, report: _Report) -> tuple[Action, ...]:
         """The supported actions that realise ``action`` (reporting a substitution or skip), or none."""
@@ -481,42 +504,46 @@ class ScriptRunner:
         supported = call.name in self.driver.actions and call.name in METHODS
         return supported and not _problem(call, self._specs[call.name])
 
-    async def _start(self, run: _Run, report: _Report, calls: Sequence[Action]) -> None:
-        """Send ``calls`` in order (speech through the queue) and watch for their completion."""
+    def _take_turn(self, run: _Run, call: Action) -> tuple[asyncio.Future[None] | None, asyncio.Future[None]]:
+        """Queue ``call`` on its channel: (the turn it waits for, its own turn, to free when the next may go)."""
+        channel = CHANNELS[call.name]
+        previous = run.turns.get(channel)
+        mine: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        run.turns[channel] = mine
+        return previous, mine
+
+    async def _start(
+        self,
+        run: _Run,
+        report: _Report,
+        calls: Sequence[Action],
+        turns: Sequence[tuple[asyncio.Future[None] | None, asyncio.Future[None]]],
+    ) -> None:
+        """Send ``calls`` in order, each when its channel is free, and watch for their completion."""
         waits: list[asyncio.Task[None]] = []
-        for call in calls:
-            if call.name == "SayText":
-                waits.append(await self._speak(run, report, call))
-                continue
-            try:
-                done = await self._send(call)
-            except DriverError as err:
-                report.failed(str(err))
-                return
-            report.started()
-            waits.append(self._spawn(run, self._bounded(done, call)))
-        self._spawn(run, self._finish(report, waits))
-
-    async def _speak(self, run: _Run, report: _Report, call: Action) -> asyncio.Task[None]:
-        """Speak now if the robot is silent, else after the speech before; the task ends when heard."""
-        previous = run.speech
-        if previous is None or previous.done():
-            try:
-                done = await self._send(call)
-            except DriverError as err:
-                run.speech = self._spawn(run, _raise(err))
-                return run.speech
-            report.started()
-            run.speech = self._spawn(run, self._bounded(done, call))
-        else:
-            run.speech = self._spawn(run, self._speak_after(previous, report, call))
-        return run.speech
-
-    async def _speak_after(self, previous: asyncio.Task[None], report: _Report, call: Action) -> None:
-        await asyncio.wait([previous])  # whatever became of it, the robot is silent now
-        done = await self._send(call)
-        report.started()
-        await self._bounded(done, call)
+        handed: set[int] = set()  # turns now freed by the call's completion, not by this function
+        try:
+            for k, (call, (previous, mine)) in enumerate(zip(calls, turns, strict=True)):
+                if previous is not None and not previous.done():
+                    await asyncio.wait([previous])  # (not `await previous`: a cancel here must not cancel it)
+                try:
+                    done = await self._send(call)
+                except DriverError as err:
+                    report.failed(str(err))
+                    return
+                report.started()
+                wait = self._spawn(run, self._bounded(done, call))
+                if call.name == "SayText":  # the voice is free once this speech has been heard
+                    wait.add_done_callback(lambda _, turn=mine: _free(turn))
+                    handed.add(k)
+                else:
+                    _free(mine)
+                waits.append(wait)
+            await self._finish(report, waits)
+        finally:
+            for k, (_, mine) in enumerate(turns):
+                if k not in handed:
+                    _free(mine)
 
     async def _finish(self, report: _Report, waits: Sequence[asyncio.Task[None]]) -> None:
         results = await asyncio.gather(*waits, return_exceptions=True)
@@ -600,8 +627,9 @@ class ScriptRunner:
             log.exception("emit failed", robot=self.robot, status=event.status)
 
 
-async def _raise(err: BaseException) -> None:
-    raise err
+def _free(turn: asyncio.Future[None]) -> None:
+    if not turn.done():
+        turn.set_result(None)
 
 
 def _describe(err: BaseException) -> str:

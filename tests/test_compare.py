@@ -92,9 +92,8 @@ def test_a_planned_behaviour_runs_on_both(tmp_path: Path) -> None:
     (result,) = results(done)
     assert result["intent"] == "instruct" and result["actions"]
     assert result["script"] == {"misty": "finished", "nao": "finished"}
-    # Nothing lost or failed; its 14 actions may drift past 50 ms (the cross-robot start target is not met yet: see the README), nothing else.
-    assert all(p.endswith("ms apart") for p in result["problems"]), result["problems"]
-    assert done.returncode == (1 if result["problems"] else 0), done.stderr
+    assert result["problems"] == [] and result["max_start_diff_ms"] <= MAX_START_DIFF * 1000
+    assert done.returncode == 0, done.stderr
 
 
 def test_an_action_that_fails_on_the_robots_fails_the_comparison(tmp_path: Path) -> None:
@@ -161,3 +160,11 @@ def test_substitutions_are_reported_as_documented(behaviours: list[Comparison]) 
             assert not misty.substitute and not misty.skipped
             assert not nao.skipped
             assert bool(nao.substitute) == (a.action.name == "TiltHead")
+
+
+def test_both_robots_start_every_action_of_every_sampled_behaviour_within_50_ms(
+    behaviours: list[Comparison],
+) -> None:
+    late = {(c.script.intent, c.script.description): c.problems() for c in behaviours if c.problems()}
+    assert late == {}
+    assert max(c.max_start_diff for c in behaviours) <= MAX_START_DIFF

@@ -39,6 +39,11 @@ class FakeDriver:
         self.most_speaking = 0
         self.fail: dict[str, str] = {}  # method → error on sending
         self.hang: set[str] = set()  # methods whose completion never comes
+        self.slow: dict[str, float] = {}  # method → seconds the robot takes to take the command
+
+    async def _reply(self, method: str) -> None:
+        if method in self.slow:
+            await self.clock.sleep(self.slow[method])
 
     def _record(self, call: str) -> None:
         self.calls.append((round(self.clock.time(), 3), call))
@@ -66,10 +71,12 @@ class FakeDriver:
 
     async def point_at(self, direction: str, arm: str) -> Done:
         self._record(f"point_at({direction},{arm})")
+        await self._reply("point_at")
         return self._after(MOTION_S, "point_at")
 
     async def look_in_direction(self, direction: str) -> Done:
         self._record(f"look_in_direction({direction})")
+        await self._reply("look_in_direction")
         return self._after(MOTION_S, "look_in_direction")
 
     async def set_eyes(self, emotion: str) -> Done:
@@ -78,6 +85,7 @@ class FakeDriver:
 
     async def tilt_head(self, side: str, amount: str) -> Done:
         self._record(f"tilt_head({side},{amount})")
+        await self._reply("tilt_head")
         return self._after(MOTION_S, "tilt_head")
 
     async def stop_speech(self) -> None:
@@ -180,6 +188,27 @@ def test_actions_start_in_order_without_waiting_and_pause_holds_back_what_follow
         (0.8, 3, "completed"),
     ]
     assert b.scripts() == [(0, "s1", "accepted"), (0, "s1", "started"), (0.8, "s1", "finished")]
+
+
+def test_a_slow_robot_delays_no_later_action_and_each_part_keeps_its_order() -> None:
+    """Actions are due on the script's clock: a robot that takes 50 ms to take a head command delays
+    only the next head command, never the speech beside it or the pointing due after the pause."""
+
+    async def body(b: Bench) -> None:
+        b.driver.slow["look_in_direction"] = 0.05
+        right = Action("LookInDirection", ("right",))
+        b.runner.submit(script(LOOK, say("a"), right, pause(100), POINT, id="s1"))
+        await b.clock.advance(5)
+
+    b = run(body)
+    assert b.driver.calls == [
+        (0, "look_in_direction(left)"),
+        (0, "say_text(a)"),
+        (0.05, "look_in_direction(right)"),
+        (0.1, "point_at(downwards,right)"),
+    ]
+    started = {i: t for t, i, status in b.actions() if status == "started"}
+    assert started == {0: 0.05, 1: 0, 2: 0.1, 3: 0, 4: 0.1}
 
 
 def test_speech_queues_behind_speech_and_the_rest_goes_on() -> None:
