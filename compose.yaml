@@ -82,7 +82,7 @@ services:
 
   nao:
     <<: *sar
-    command: ["python", "-m", "services.nao_bridge", "--nao", "tcp://nao-sim:9559", "--robot", "nao"]
+    command: ["python", "-m", "services.nao_bridge", "--nao", "tcp://nao-sim:9559", "--robot", "nao", "--http", "off"]
     environment: { <<: *env, SAR_INSTANCE: nao }
     depends_on:
       router: { condition: service_healthy }

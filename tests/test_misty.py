@@ -243,7 +243,8 @@ def test_speech_completes_on_its_tts_event_and_queues_behind_speech() -> None:
             assert await rig.run(s) == "finished"
             took = time.monotonic() - start
             calls = await rig.calls()
-            assert [c["path"] for c in calls] == ["tts/speak", "head", "tts/speak"]
+            paths = [c["path"] for c in calls]  # speech and head go out side by side, either first
+            assert sorted(paths[:2]) == ["head", "tts/speak"] and paths[2] == "tts/speak"
             speak = [c for c in calls if c["path"] == "tts/speak"]
             assert speak[0]["body"]["Text"] == first and speak[0]["body"]["Flush"] is False
             assert speak[0]["body"]["UtteranceId"] != speak[1]["body"]["UtteranceId"]
@@ -277,7 +278,8 @@ def test_preemption_stops_speech_and_motion_first() -> None:
             assert await rig.run(script(Action("SayText", ("Stop!",)), priority=80, id="high")) == "finished"
             assert rig.status("low") == "preempted"
             paths = [c["path"] for c in await rig.calls()]
-            assert paths == ["tts/speak", "arms/set", "tts/stop", "halt", "tts/speak"]
+            assert sorted(paths[:2]) == ["arms/set", "tts/speak"]  # side by side, either first
+            assert paths[2:] == ["tts/stop", "halt", "tts/speak"]
             # the interrupted utterance reported Interrupted; nothing of it completed
             assert not [e for e in rig.actions("low") if e.status == "completed"]
 
@@ -578,5 +580,6 @@ def _exercise_bridge(bus: Bus, sim_port: int, http_port: int, output: Callable[[
     assert errors[0].error == "malformed"
 
     calls = httpx.get(f"http://127.0.0.1:{sim_port}/sim/calls").json()
-    assert [c["path"] for c in calls] == ["tts/speak", "head", "images/display"]
+    paths = [c["path"] for c in calls]  # the bus script's speech and head move go out side by side
+    assert sorted(paths[:2]) == ["head", "tts/speak"] and paths[2] == "images/display"
     assert calls[2]["body"] == {"FileName": "e_Admiration.jpg", "Alpha": 1}

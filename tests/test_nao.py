@@ -13,6 +13,7 @@ from contextlib import asynccontextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
+import httpx
 import pytest
 import qi
 from hypothesis import HealthCheck, given, settings
@@ -583,7 +584,7 @@ def start_simulator(port: int, config: Any) -> ServiceProcess:
 
 
 def test_the_bridge_process_keeps_serving_through_a_lost_session() -> None:
-    port = free_port()
+    port, http_port = free_port(), free_port()
     with start_router() as router:
         config = router.client_config("nao-test")
         sim = start_simulator(port, config)
@@ -593,6 +594,8 @@ def test_the_bridge_process_keeps_serving_through_a_lost_session() -> None:
                     "services.nao_bridge",
                     "--nao",
                     f"tcp://127.0.0.1:{port}",
+                    "--http",
+                    f"127.0.0.1:{http_port}",
                     config=config,
                     ready="nao-bridge",
                 ) as bridge,
@@ -628,6 +631,8 @@ def test_the_bridge_process_keeps_serving_through_a_lost_session() -> None:
                         time.sleep(0.1)
 
                 assert "TiltHead" in capabilities().substitutes
+                over_http = httpx.get(f"http://127.0.0.1:{http_port}/capabilities", timeout=5).json()
+                assert over_http["robot"] == "nao" and "TiltHead" in over_http["substitutes"]
                 send_until_finished(Action("TiltHead", ("right", "large")), Action("SayText", ("Hi.",)))
                 long = script(Action("SayText", (SAY * 3,)), id="p2")
                 bus.publish(bus.keys.script("nao"), long)

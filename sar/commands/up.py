@@ -110,12 +110,16 @@ def robot_services(robots: Robots) -> list[Service]:
             )
         )
         nao = f"tcp://{'nao-sim' if robots.containers else listen}:{port}"
+    # The bridges' HTTP script endpoints stay off: the stack's scripts come over the bus, and a fixed
+    # port would keep two stacks (or a stack and a bridge started by hand) from sharing a machine.
     found.append(
         Service(
             "misty", "services.misty_bridge", ("--misty", misty, "--robot", "misty", "--http", "off"), wave=1
         )
     )
-    found.append(Service("nao", "services.nao_bridge", ("--nao", nao, "--robot", "nao"), wave=1))
+    found.append(
+        Service("nao", "services.nao_bridge", ("--nao", nao, "--robot", "nao", "--http", "off"), wave=1)
+    )
     return found
 
 

@@ -18,11 +18,12 @@ from pathlib import Path
 
 from services.misty_bridge.client import MISTY_LIMITS, Retry
 from services.misty_bridge.mapping import Timing
-from services.misty_bridge.service import SERVICE, MistyBridge, Options
+from services.misty_bridge.service import HTTP_PORT, SERVICE, MistyBridge, Options
 from shared import logs
 from shared.bus import Bus, BusError
 from shared.config import BusConfig, ConfigError
 from shared.keys import KeyExprError, check_name
+from shared.robot_bridge import add_http_option, http_address
 from shared.robot_limits import LimitError, Limits
 
 
@@ -38,7 +39,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     where.add_argument("--simulate", action="store_true", help="run a simulated Misty in this process")
     parser.add_argument("--robot", default="misty", help="the robot's name in the keys (%(default)s)")
-    parser.add_argument("--http", default="127.0.0.1:8765", help="HOST:PORT of the script endpoint, or off")
+    add_http_option(parser, HTTP_PORT)
     parser.add_argument("--timeout", type=float, default=3.0, help="seconds per Misty call (%(default)s)")
     parser.add_argument(
         "--retries", type=int, default=4, help="tries per call when unreachable (%(default)s)"
@@ -57,7 +58,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def options(args: argparse.Namespace) -> Options:
     """The bridge's options from the command line; ValueError for a bad one."""
     check_name(args.robot, "robot")
-    host, port = _http(args.http)
+    http = http_address(args.http)
     t = Timing()
     scale = args.motion_scale
     if scale <= 0 or args.sim_speed <= 0 or args.retries < 1 or args.queue_size < 1:
@@ -67,8 +68,7 @@ def options(args: argparse.Namespace) -> Options:
     return Options(
         robot=args.robot,
         misty=None if args.simulate else args.misty,
-        http_host=host,
-        http_port=port,
+        http=http,
         timeout=args.timeout,
         retry=Retry(attempts=args.retries),
         limits=load_limits(args.limits) if args.limits else MISTY_LIMITS,
@@ -88,15 +88,6 @@ def load_limits(path: Path) -> Limits:
         low, high = max(known.low, float(pair[0])), min(known.high, float(pair[1]))
         ranges[name] = replace(known, low=low, high=high)
     return Limits(ranges)
-
-
-def _http(text: str) -> tuple[str, int | None]:
-    if text == "off":
-        return "127.0.0.1", None
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit():
-        raise ValueError(f"--http {text!r}: expected HOST:PORT or off")
-    return host, int(port)
 
 
 def main(argv: list[str] | None = None) -> int:

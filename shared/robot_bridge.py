@@ -1,0 +1,303 @@
+"""The service shell every robot bridge shares: the script runner on its own loop, fed from the bus and HTTP.
+
+A bridge (``services/misty_bridge``, ``services/nao_bridge``) builds what is its robot's own, its client
+and its driver, behind a :class:`RobotConnection`, and hands that to :class:`RobotBridge`, which does the
+rest the same way for every robot.
+
+On the bus (keys from ``shared/keys.py``):
+- ``robot/<robot>/script`` (ActionScript) → the runner (preempt or queue by priority); a script naming
+  another robot runs anyway, with a warning (the key is what addressed it).
+- ``robot/<robot>/cancel`` (Cancel) → the runner: the named script, or everything and stop the robot.
+- ``robot/<robot>/event`` ← every ScriptEvent and ActionEvent, continuing the script's trace.
+- ``robot/<robot>/capabilities`` (queryable) → Capabilities (with the robot's substitutes).
+- ``error/<service>`` ← an ``Error`` (``malformed``) for a script or cancel that does not decode.
+
+Over HTTP (as the original system took scripts), when given an address (``--http HOST:PORT``):
+- ``POST /script``: an ActionScript's JSON, or the paper's bare ``{intent, description, actionList}``
+  (optionally ``priority``), which gets fresh ids; it is put on the bus's script key, so it runs and is
+  recorded exactly like one from the planner. ``202 {"script_id", "intent_id"}``, or ``400
+  {"error": …}`` naming the field at fault (``bad PaperScript at $.intent: Expected `str`, got `int```).
+- ``POST /cancel``: a Cancel's JSON, or ``{"script_id": …, "reason": …}`` / ``{}`` or no body
+  (everything); put on the cancel key. ``202 {"cancel_id"}``, or ``400`` as above.
+- ``GET /capabilities``: the Capabilities the bus query answers, as JSON.
+
+The runner, the robot's client (:meth:`RobotConnection.open` / :meth:`RobotConnection.close`) and the
+HTTP server live on one asyncio loop in a background thread, so a bridge's async client needs no loop of
+its own; bus callbacks hand work to it with ``call_soon_threadsafe`` in their context (so logs and the
+events' traceparent follow the message). The bridge keeps serving while its robot is unreachable: its
+actions fail naming why, and the client keeps reconnecting.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextvars
+import threading
+from collections.abc import Callable
+from concurrent.futures import TimeoutError as FutureTimeout
+from typing import Any, Final, Protocol, TypeVar
+
+import msgspec
+from aiohttp import web
+
+from shared import logs
+from shared.bus import Bus, Received
+from shared.keys import check_name
+from shared.messages import (
+    Action,
+    ActionScript,
+    Cancel,
+    Capabilities,
+    Error,
+    Event,
+    Id,
+    IntentName,
+    MessageError,
+    Priority,
+    decode,
+    encode,
+    new_id,
+)
+from shared.script_runner import Driver, ScriptRunner
+
+START_TIMEOUT: Final = 10.0
+CLOSE_TIMEOUT: Final = 5.0
+LOOPBACK: Final = "127.0.0.1"
+log = logs.get_logger("robot_bridge")
+T = TypeVar("T")
+
+HttpAddress = tuple[str, int]
+"""Where the HTTP endpoint listens: host and port (0: a free one, see :attr:`RobotBridge.http_url`)."""
+
+
+class RobotConnection(Protocol):
+    """A bridge's own part: its robot's client, opened and closed on the bridge's loop."""
+
+    @property
+    def address(self) -> str:
+        """Where the robot is, for the logs (a URL once :meth:`open` has run)."""
+        ...
+
+    async def open(self) -> Driver:
+        """Start the client (it may connect in the background); the driver the runner drives it with."""
+        ...
+
+    async def close(self) -> None:
+        """Stop the client. Called once the runner has stopped, also after an :meth:`open` that failed."""
+        ...
+
+
+class PaperScript(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """The original system's script JSON, as a client of the HTTP endpoint may send it."""
+
+    intent: IntentName
+    description: str
+    actionList: tuple[Action, ...]
+    priority: Priority = 0
+
+
+class CancelRequest(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """A cancel as a client of the HTTP endpoint may send it: a script's id, or none for everything."""
+
+    script_id: Id | None = None
+    reason: str = ""
+
+
+def add_http_option(parser: argparse.ArgumentParser, port: int) -> None:
+    """The ``--http HOST:PORT|off`` option of a bridge's command line, on loopback ``port`` by default."""
+    parser.add_argument(
+        "--http", default=f"{LOOPBACK}:{port}", help="HOST:PORT of the script endpoint, or off (%(default)s)"
+    )
+
+
+def http_address(text: str) -> HttpAddress | None:
+    """``--http``'s value as an address, None for ``off``; ValueError for anything else."""
+    if text == "off":
+        return None
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit() or int(port) > 65535:
+        raise ValueError(f"--http {text!r}: expected HOST:PORT or off")
+    return host, int(port)
+
+
+class RobotBridge:
+    """Robot ``robot`` on ``bus`` as service ``service``, driven through ``connection``; :meth:`run`
+    serves until SIGINT or SIGTERM (see the module docstring). ``http``: the endpoint's address, or None."""
+
+    def __init__(
+        self,
+        bus: Bus,
+        service: str,
+        robot: str,
+        connection: RobotConnection,
+        *,
+        http: HttpAddress | None = None,
+        queue_size: int = 8,
+    ) -> None:
+        self.bus, self.service, self.robot = bus, service, check_name(robot, "robot")
+        self.connection, self.http, self.queue_size = connection, http, queue_size
+        self.loop = asyncio.new_event_loop()
+        self._thread = threading.Thread(target=self.loop.run_forever, name=f"{service} loop", daemon=True)
+        self.runner: ScriptRunner | None = None
+        self._running: asyncio.Task[None] | None = None
+        self._http: web.AppRunner | None = None
+
+    # ---- lifecycle ---------------------------------------------------------------------------------
+    def run(self) -> None:
+        """Serve scripts, cancels and capabilities until SIGINT or SIGTERM, then :meth:`close`."""
+        try:
+            self.start()
+            self.bus.serve()
+        finally:
+            self.close()
+
+    def start(self) -> None:
+        """Start the loop thread (client, runner, HTTP), then the bus subscriptions and the queryable."""
+        self._thread.start()
+        asyncio.run_coroutine_threadsafe(self._start(), self.loop).result(START_TIMEOUT)
+        keys, robot = self.bus.keys, self.robot
+        self.bus.subscribe(keys.script(robot), ActionScript, self._on_script, on_error=self._on_malformed)
+        self.bus.subscribe(keys.cancel(robot), Cancel, self._on_cancel, on_error=self._on_malformed)
+        self.bus.queryable(keys.capabilities(robot), None, lambda *_: self.capabilities())
+        log.info("bridge ready", robot=robot, at=self.connection.address, http=self.http_url)
+
+    def close(self) -> None:
+        """Cancel what runs and what waits (``shutdown``), close HTTP and the client, stop the loop."""
+        if not self._thread.is_alive():
+            return
+        try:  # the runner's own wait is bounded in _close; this bounds a client that hangs closing
+            asyncio.run_coroutine_threadsafe(self._close(), self.loop).result(3 * CLOSE_TIMEOUT)
+        except FutureTimeout:
+            log.error("the bridge did not stop in time", robot=self.robot)
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self._thread.join(CLOSE_TIMEOUT)
+        if not self._thread.is_alive():
+            self.loop.close()  # and with it the executor thread a connection may have closed in
+
+    def capabilities(self) -> Capabilities:
+        """What the robot does, and what it does instead of what it cannot (the runner's answer)."""
+        assert self.runner is not None, "the bridge is not started"
+        return self.runner.capabilities()
+
+    @property
+    def http_url(self) -> str | None:
+        """The HTTP endpoint's base URL once it listens (with the port it got), else None."""
+        if self._http is None or not self._http.addresses:
+            return None
+        host, port = self._http.addresses[0][:2]
+        return f"http://{host}:{port}"
+
+    async def _start(self) -> None:
+        driver = await self.connection.open()
+        self.runner = ScriptRunner(
+            driver, robot=self.robot, origin=self.bus.origin, emit=self._emit, queue_size=self.queue_size
+        )
+        self._running = asyncio.get_running_loop().create_task(self.runner.run())
+        if self.http is not None:
+            await self._start_http(*self.http)
+
+    async def _close(self) -> None:
+        try:
+            if self.runner is not None:
+                try:
+                    await asyncio.wait_for(self.runner.close(), CLOSE_TIMEOUT)
+                except TimeoutError:
+                    log.error("the script runner did not stop in time", robot=self.robot)
+            if self._running is not None:
+                self._running.cancel()  # done already, unless the runner hung above
+                await asyncio.gather(self._running, return_exceptions=True)
+            if self._http is not None:
+                await self._http.cleanup()
+        finally:  # whatever failed before, the robot's client must not outlive the bridge
+            await self.connection.close()
+
+    # ---- the bus -----------------------------------------------------------------------------------
+    def _on_script(self, script: ActionScript, _: Received) -> None:
+        if script.robot != self.robot:
+            log.warning("script names another robot; running it anyway", robot=script.robot)
+        log.info("script", intent=script.intent, script_id=script.id, actions=len(script.actionList))
+        self._hand_over(self._started.submit, script)
+
+    def _on_cancel(self, cancel: Cancel, _: Received) -> None:
+        log.info("cancel", script_id=cancel.script_id, reason=cancel.reason)
+        self._hand_over(self._started.cancel, cancel)
+
+    @property
+    def _started(self) -> ScriptRunner:
+        assert self.runner is not None, "the bridge is not started"
+        return self.runner
+
+    def _hand_over(self, call: Callable[[T], object], msg: T) -> None:
+        """Run ``call(msg)`` on the loop, in this callback's context (logs and trace follow)."""
+        self.loop.call_soon_threadsafe(call, msg, context=contextvars.copy_context())
+
+    def _on_malformed(self, err: MessageError, received: Received) -> None:
+        log.warning("malformed message", key=received.key, error=str(err))
+        error = Error(origin=self.bus.origin, error="malformed", message=str(err), key=received.key)
+        self.bus.publish(self.bus.keys.error(self.service), error)
+
+    def _emit(self, event: Event) -> None:
+        self.bus.publish(self.bus.keys.event(self.robot), event)
+
+    # ---- HTTP --------------------------------------------------------------------------------------
+    async def _start_http(self, host: str, port: int) -> None:
+        app = web.Application()
+        app.add_routes(
+            [
+                web.post("/script", self._http_script),
+                web.post("/cancel", self._http_cancel),
+                web.get("/capabilities", self._http_capabilities),
+            ]
+        )
+        self._http = web.AppRunner(app, access_log=None)
+        await self._http.setup()
+        await web.TCPSite(self._http, host, port).start()
+
+    async def _http_script(self, request: web.Request) -> web.Response:
+        body = await request.read()
+        try:
+            script = decode(body, ActionScript) if _is_message(body) else self._from_paper(body)
+        except MessageError as err:
+            return web.json_response({"error": str(err)}, status=400)
+        # Through the bus, not straight to the runner: the recorder and the trace see it like any other.
+        self.bus.publish(self.bus.keys.script(self.robot), script)
+        return web.json_response({"script_id": script.id, "intent_id": script.intent_id}, status=202)
+
+    def _from_paper(self, body: bytes) -> ActionScript:
+        """The paper's bare script made an ActionScript for this robot, with fresh ids."""
+        paper = decode(body, PaperScript)
+        return ActionScript(
+            origin=self.bus.origin,
+            intent_id=new_id(),
+            robot=self.robot,
+            priority=paper.priority,
+            intent=paper.intent,
+            description=paper.description,
+            actionList=paper.actionList,
+        )
+
+    async def _http_cancel(self, request: web.Request) -> web.Response:
+        body = await request.read() or b"{}"
+        try:
+            if _is_message(body):
+                cancel = decode(body, Cancel)
+            else:
+                req = decode(body, CancelRequest)
+                cancel = Cancel(origin=self.bus.origin, robot=self.robot, **msgspec.structs.asdict(req))
+        except MessageError as err:
+            return web.json_response({"error": str(err)}, status=400)
+        self.bus.publish(self.bus.keys.cancel(self.robot), cancel)
+        return web.json_response({"cancel_id": cancel.id}, status=202)
+
+    async def _http_capabilities(self, _: web.Request) -> web.Response:
+        return web.Response(body=encode(self.capabilities()), content_type="application/json")
+
+
+def _is_message(body: bytes) -> bool:
+    """Whether ``body`` is a full message (it has an ``origin``) rather than the bare form a person sends."""
+    try:
+        fields: Any = msgspec.json.decode(body)
+    except msgspec.DecodeError:
+        return False  # decoding it as the bare form reports it, naming what is wrong
+    return isinstance(fields, dict) and "origin" in fields

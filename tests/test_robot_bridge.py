@@ -1,0 +1,265 @@
+"""The shared robot bridge, as both robots' bridges serve it: scripts in the paper's JSON over HTTP, cancels,
+400s naming the fault, and ``error/<service>`` for a malformed bus message.
+
+Each test runs once per robot, with the real bridge in this process on a real Zenoh router, its HTTP
+endpoint on a free port, and the robot's simulator speaking the robot's own protocol (Misty: HTTP +
+WebSocket, NAO: NAOqi over qi); what the robot received is read back from the simulator.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from typing import Any
+
+import httpx
+import pytest
+
+from services.misty_bridge import __main__ as misty_main
+from services.misty_bridge import service as misty
+from services.misty_bridge.mapping import EYES as MISTY_EYES
+from services.misty_bridge.mapping import Timing
+from services.nao_bridge import __main__ as nao_main
+from services.nao_bridge import mapping as nao_mapping
+from services.nao_bridge import service as nao
+from services.nao_bridge.client import Backoff, NaoClient
+from services.nao_bridge.driver import prepare
+from services.nao_bridge.simulator.server import SimulatedNao
+from shared.bus import Bus, RawSample, Router, open_router
+from shared.messages import ActionEvent, Capabilities, Error, Event, ScriptEvent
+from shared.robot_bridge import RobotBridge, http_address
+
+TERMINAL = ("finished", "failed", "cancelled", "preempted")
+LONG = "This sentence goes on for long enough that a cancel arrives while the robot is still saying it."
+PAPER = {
+    "intent": "confirm",
+    "description": "sent as the original system's clients did",
+    "actionList": [{"name": "SetEyes", "args": ["happy"]}, {"name": "SayText", "args": ["Well done."]}],
+}
+_namespaces = itertools.count()
+
+
+@dataclass
+class Robot:
+    """What a robot's simulator was asked to do, as (what, detail) pairs, and how its stop shows."""
+
+    received: Callable[[], list[tuple[str, Any]]]
+    stop: tuple[str, Any]  # the call that stops its speech
+
+
+@dataclass
+class Bridged:
+    """A bridge serving robot ``name`` as ``service``; ``bus`` watches its events and errors."""
+
+    name: str
+    service: str
+    bridge: RobotBridge
+    robot: Robot
+    bus: Bus
+    events: list[Event] = field(default_factory=list)
+    errors: list[Error] = field(default_factory=list)
+
+    def post(self, path: str, body: object = None, *, content: bytes | None = None) -> httpx.Response:
+        assert self.bridge.http_url is not None
+        if content is not None:
+            return httpx.post(f"{self.bridge.http_url}{path}", content=content, timeout=5)
+        return httpx.post(f"{self.bridge.http_url}{path}", json=body, timeout=5)
+
+    def status(self, script_id: str) -> str | None:
+        found = [e.status for e in self.events if isinstance(e, ScriptEvent) and e.script_id == script_id]
+        return next((s for s in found if s in TERMINAL), None)
+
+    def wait(self, check: Callable[[], object], what: str, timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not check():
+            assert time.monotonic() < deadline, f"no {what}; events: {self.events}; errors: {self.errors}"
+            time.sleep(0.02)
+
+
+@pytest.fixture(scope="module")
+def router() -> Iterator[Router]:
+    with open_router() as opened:
+        yield opened
+
+
+def misty_bridge(stack: ExitStack, bus: Bus) -> tuple[RobotBridge, Robot]:
+    """The Misty bridge with a simulated Misty in its process (``--simulate``), fast."""
+    options = misty.Options(
+        misty=None, http=("127.0.0.1", 0), timing=Timing(0.1, 0.1, 0.1), simulator_speed=10
+    )
+    bridge = misty.MistyBridge(bus, options)
+    bridge.start()
+    stack.callback(bridge.close)
+    client = bridge.misty.client
+    assert client is not None
+    deadline = time.monotonic() + 5
+    while not client.subscribed.is_set():  # speech needs the event stream
+        assert time.monotonic() < deadline, "the Misty client did not subscribe to its events"
+        time.sleep(0.02)
+
+    def received() -> list[tuple[str, Any]]:
+        calls = httpx.get(f"{bridge.misty.address}/sim/calls", timeout=5).json()
+        what = {"tts/speak": "say", "images/display": "eyes", "tts/stop": "stop speech"}
+        return [(what[c["path"]], _misty_detail(c)) for c in calls if c["path"] in what]
+
+    return bridge, Robot(received, ("stop speech", None))
+
+
+def _misty_detail(call: dict[str, Any]) -> Any:
+    body = call["body"]
+    return body.get("Text") or body.get("FileName")
+
+
+def nao_bridge(stack: ExitStack, bus: Bus) -> tuple[RobotBridge, Robot]:
+    """The NAO bridge against a simulated NAO over qi, at five times a robot's speed."""
+    sim = stack.enter_context(SimulatedNao(scale=0.2))
+    client = NaoClient(sim.url, on_connect=prepare, backoff=Backoff(initial=0.05, maximum=0.2))
+    bridge = nao.NaoBridge(bus, client, "nao", http=("127.0.0.1", 0))
+    bridge.start()
+    stack.callback(bridge.close)
+    assert client.wait_connected(5)
+
+    def received() -> list[tuple[str, Any]]:
+        what = {"say": "say", "fadeRGB": "eyes", "stopAll": "stop speech"}
+        return [(what[c["method"]], _nao_detail(c)) for c in sim.calls() if c["method"] in what]
+
+    return bridge, Robot(received, ("stop speech", None))
+
+
+def _nao_detail(call: dict[str, Any]) -> Any:
+    if call["method"] == "say":
+        return call["args"][0]
+    if call["method"] == "fadeRGB":
+        return call["args"][0]  # the LED group: the eyes are FaceLeds
+    return None
+
+
+BRIDGES = {"misty": (misty.SERVICE, misty_bridge), "nao": (nao.SERVICE, nao_bridge)}
+
+
+@pytest.fixture(params=sorted(BRIDGES))
+def bridged(request: pytest.FixtureRequest, router: Router) -> Iterator[Bridged]:
+    name = request.param
+    service, build = BRIDGES[name]
+    namespace = f"bridge-{name}-{next(_namespaces)}"
+    with ExitStack() as stack:
+        bridge_bus = stack.enter_context(Bus(service, router.client_config(namespace, name)))
+        bus = stack.enter_context(Bus("test", router.client_config(namespace, "tester")))
+        bridge, robot = build(stack, bridge_bus)
+        b = Bridged(name, service, bridge, robot, bus)
+        bus.subscribe(bus.keys.event(name), Event, lambda e, _: b.events.append(e))  # type: ignore[arg-type]
+        bus.subscribe(bus.keys.error(service), Error, lambda e, _: b.errors.append(e))
+        # A query answered through the router: it has our subscriptions by then (they went first).
+        b.wait(lambda: bus.query(bus.keys.capabilities(name), None, Capabilities), "capabilities")
+        yield b
+
+
+# ---- HTTP ---------------------------------------------------------------------------------------------
+def test_a_paper_script_over_http_runs_on_the_robot(bridged: Bridged) -> None:
+    reply = bridged.post("/script", PAPER)
+    assert reply.status_code == 202, reply.text
+    script_id, intent_id = reply.json()["script_id"], reply.json()["intent_id"]
+    bridged.wait(lambda: bridged.status(script_id), "end of the script")
+    assert bridged.status(script_id) == "finished", bridged.events
+    mine = [e for e in bridged.events if e.script_id == script_id]
+    assert {e.intent_id for e in mine} == {intent_id}  # the fresh ids follow it into every event
+    done = [e.index for e in mine if isinstance(e, ActionEvent) and e.status == "completed"]
+    assert sorted(done) == [0, 1]
+    eyes = MISTY_EYES["happy"] if bridged.name == "misty" else nao_mapping.FACE
+    # sorted: calls sent back to back may reach a robot in either order (qi serves them concurrently)
+    assert sorted(bridged.robot.received()) == [("eyes", eyes), ("say", "Well done.")]
+
+
+def test_the_capabilities_over_http_are_the_bus_queryables(bridged: Bridged) -> None:
+    reply = httpx.get(f"{bridged.bridge.http_url}/capabilities", timeout=5)
+    assert reply.status_code == 200 and reply.headers["content-type"].startswith("application/json")
+    (on_bus,) = bridged.bus.query(bridged.bus.keys.capabilities(bridged.name), None, Capabilities)
+    assert isinstance(on_bus, Capabilities)
+    over_http = reply.json()
+    assert over_http["robot"] == bridged.name
+    assert (over_http["actions"], over_http["substitutes"]) == (list(on_bus.actions), on_bus.substitutes)
+    if bridged.name == "nao":
+        assert "TiltHead" in over_http["substitutes"]
+
+
+def test_a_cancel_over_http_stops_the_script_and_the_robots_speech(bridged: Bridged) -> None:
+    script = {
+        "intent": "instruct",
+        "description": "long",
+        "actionList": [{"name": "SayText", "args": [LONG]}],
+    }
+    script_id = bridged.post("/script", script).json()["script_id"]
+    bridged.wait(
+        lambda: any(isinstance(e, ActionEvent) and e.script_id == script_id for e in bridged.events),
+        "the speech starting",
+    )
+    reply = bridged.post("/cancel", {"script_id": script_id, "reason": "the child left"})
+    assert reply.status_code == 202, reply.text
+    bridged.wait(lambda: bridged.status(script_id), "the cancel")
+    assert bridged.status(script_id) == "cancelled"
+    (cancelled,) = [e for e in bridged.events if isinstance(e, ScriptEvent) and e.status == "cancelled"]
+    assert cancelled.by == reply.json()["cancel_id"]
+    assert bridged.robot.stop in bridged.robot.received()
+    assert bridged.post("/cancel", content=b"").status_code == 202  # no body: everything
+
+
+@pytest.mark.parametrize(
+    ("path", "body", "named"),
+    [
+        ("/script", {**PAPER, "intent": 1}, "at $.intent: Expected `str`, got `int`"),
+        ("/script", {"intent": "confirm", "description": "no actions"}, "at $.actionList: Object missing"),
+        ("/script", {**PAPER, "colour": "red"}, "at $.colour: Object contains unknown field"),
+        ("/script", {**PAPER, "priority": 500}, "at $.priority: Expected `int` <= 100"),
+        ("/script", {**PAPER, "actionList": [{"name": "Set eyes!"}]}, "at $.actionList[0].name: Expected"),
+        ("/script", {**PAPER, "origin": {"service": "x"}}, "bad ActionScript at $"),
+        ("/script", b"{intent: confirm", "at $: not JSON"),
+        ("/cancel", {"script_id": 7}, "at $.script_id: Expected `str | null`, got `int`"),
+        ("/cancel", {"everything": True}, "at $.everything: Object contains unknown field"),
+    ],
+)
+def test_a_malformed_http_body_is_a_400_naming_what_is_wrong(
+    bridged: Bridged, path: str, body: object, named: str
+) -> None:
+    reply = bridged.post(path, content=body) if isinstance(body, bytes) else bridged.post(path, body)
+    assert reply.status_code == 400, reply.text
+    assert named in reply.json()["error"]
+    # Nothing of it went on: the next good script is the only one the bus and the robot see.
+    script_id = bridged.post("/script", PAPER).json()["script_id"]
+    bridged.wait(lambda: bridged.status(script_id), "the good script")
+    assert {e.script_id for e in bridged.events} == {script_id}
+    assert sorted(what for what, _ in bridged.robot.received()) == ["eyes", "say"]
+
+
+# ---- the bus ------------------------------------------------------------------------------------------
+def test_a_malformed_bus_message_is_an_error_on_the_services_error_key(bridged: Bridged) -> None:
+    keys = bridged.bus.keys
+    bridged.bus.publish_raw(keys.script(bridged.name), RawSample(b'{"not": "a script"}'))
+    bridged.bus.publish_raw(keys.cancel(bridged.name), RawSample(b"stop!"))
+    bridged.wait(lambda: len(bridged.errors) == 2, "two errors")
+    by_key = {e.key: e for e in bridged.errors}
+    assert set(by_key) == {keys.script(bridged.name), keys.cancel(bridged.name)}
+    assert all(e.error == "malformed" and e.origin.service == bridged.service for e in bridged.errors)
+    assert "bad ActionScript" in by_key[keys.script(bridged.name)].message
+    assert "not JSON" in by_key[keys.cancel(bridged.name)].message
+    # …and it serves on: a good script from the bus runs.
+    script_id = bridged.post("/script", PAPER).json()["script_id"]
+    bridged.wait(lambda: bridged.status(script_id), "the next script")
+    assert bridged.status(script_id) == "finished"
+
+
+# ---- the command line -----------------------------------------------------------------------------------
+def test_http_addresses_are_host_port_or_off() -> None:
+    assert http_address("off") is None
+    assert http_address("0.0.0.0:8766") == ("0.0.0.0", 8766)  # noqa: S104 - only parsed
+    for bad in ("8766", "localhost", "host:port", ":80", "host:70000"):
+        with pytest.raises(ValueError, match="expected HOST:PORT or off"):
+            http_address(bad)
+
+
+@pytest.mark.parametrize("main", [misty_main.main, nao_main.main], ids=["misty", "nao"])
+def test_a_bad_http_option_is_a_usage_error(main: Callable[[list[str]], int], capsys: Any) -> None:
+    assert main(["--http", "everywhere"]) == 2
+    assert "--http 'everywhere': expected HOST:PORT or off" in capsys.readouterr().err
