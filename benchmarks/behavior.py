@@ -2,7 +2,8 @@
 
 Writes ``benchmarks/results/behavior.md`` with the machine it ran on. Planning is timed per call over
 states drawn (seeded) from the same space `sar behaviors` counts, through the whole pipeline: state to
-facts, decomposition, rendering, and the trace. Nothing is cached per input.
+facts, decomposition, rendering, and the trace. Nothing is cached per input state (what is remembered
+is a function of the model alone: rendered fixed actions, and each method's precondition facts by binding).
 
     .venv/bin/python benchmarks/behavior.py [--calls N] [--out FILE]
 """
@@ -221,8 +222,12 @@ def main() -> int:
         *[f"| {i.intent} | {i.states} | {i.plans} | {i.unique} | {i.first} |" for i in c.intents],
         "",
         "Planning is timed per call over states drawn with a fixed seed from that space, through the whole",
-        "pipeline (state to facts, decomposition with its trace, rendering); nothing is cached per input. The",
-        "original is planned through the same API (`legacy_planner`), on the calls whose intent it has.",
+        "pipeline (state to facts, decomposition with its trace, rendering); nothing is cached per input",
+        "state (what the planner remembers is a function of the model alone: rendered fixed actions, and the",
+        "facts of each method's precondition by binding). The behaviour models change no state, so the",
+        "planner walks their task trees (`services/planner/static.py`); its first plans are the agenda",
+        "search's (tested on every behaviour). The original is planned through the same API",
+        "(`legacy_planner`), on the calls whose intent it has.",
         "The noise floor times a constant piece of work in the same way: when its p99 is far above its p50,",
         "the machine was busy (other processes on its cores) and the p99 rows say more about it than about",
         "the planner.",
