@@ -65,8 +65,8 @@ def percentiles(samples_ns: list[int]) -> tuple[float, float, float]:
     return p(0.50), p(0.99), statistics.fmean(ordered) / 1e6
 
 
-def noise_floor(calls: int = 3000) -> tuple[float, float, float]:
-    """p50/p99 of a fixed piece of pure-Python work: how much the machine itself spreads the timings."""
+def noise_floor(calls: int = 3000) -> list[int]:
+    """Wall times (ns) of a fixed piece of pure-Python work: how much the machine itself spreads timings."""
     samples = []
     for _ in range(calls):
         start = perf_counter_ns()
@@ -74,7 +74,7 @@ def noise_floor(calls: int = 3000) -> tuple[float, float, float]:
         for i in range(1000):
             total += i * i
         samples.append(perf_counter_ns() - start)
-    return percentiles(samples)
+    return samples
 
 
 def workload(bp: B.BehaviorPlanner, calls: int, seed: int = 1) -> list[tuple[str, dict]]:
@@ -83,10 +83,9 @@ def workload(bp: B.BehaviorPlanner, calls: int, seed: int = 1) -> list[tuple[str
     return [rng.choice(space) for _ in range(calls)]
 
 
-def time_plans(
-    bp: B.BehaviorPlanner, jobs: list[tuple[str, dict]], seeded: bool
-) -> tuple[float, float, float]:
-    for intent, state in jobs[:200]:  # warm-up: first-touch costs (renderer tables) are not per-call costs
+def time_plans(bp: B.BehaviorPlanner, jobs: list[tuple[str, dict]], seeded: bool) -> list[int]:
+    """Each call's wall time in nanoseconds (seeded: call ``n`` gets seed ``n``)."""
+    for intent, state in jobs[:50]:  # warm-up: first-touch costs (renderer tables) are not per-call costs
         bp.plan(intent, state)
     samples = []
     gc.collect()
@@ -95,7 +94,7 @@ def time_plans(
         start = perf_counter_ns()
         bp.plan(intent, state, seed)
         samples.append(perf_counter_ns() - start)
-    return percentiles(samples)
+    return samples
 
 
 def legacy_jobs(bp: B.BehaviorPlanner, ours: list[tuple[str, dict]]) -> list[tuple[str, dict]]:
@@ -148,33 +147,38 @@ def main() -> int:
 
     bp = B.default_planner()
     jobs = workload(bp, args.calls)
-    for label, seeded in (("first strategy", False), ("seeded random strategy", True)):
-        p50, p99, mean = time_plans(bp, jobs, seeded)
+    start = perf_counter()
+    legacy = B.legacy_planner()
+    legacy_load = (perf_counter() - start) * 1000
+    ljobs = legacy_jobs(legacy, jobs)
+    # This machine's speed drifts from minute to minute (a shared host), so the four timings take turns
+    # in rounds: each sees the same conditions, and the noise floor says what those were.
+    samples: dict[str, list[int]] = {"first": [], "seeded": [], "legacy": [], "noise": []}
+    rounds = 10
+    for r in range(rounds):
+        part = slice(r * len(jobs) // rounds, (r + 1) * len(jobs) // rounds)
+        lpart = slice(r * len(ljobs) // rounds, (r + 1) * len(ljobs) // rounds)
+        samples["first"] += time_plans(bp, jobs[part], False)
+        samples["seeded"] += time_plans(bp, jobs[part], True)
+        samples["legacy"] += time_plans(legacy, ljobs[lpart], False)
+        samples["noise"] += noise_floor(len(jobs) // rounds)
+    for label, key in (
+        ("tangram, first strategy", "first"),
+        ("tangram, seeded random strategy", "seeded"),
+        (f"imported original ({len(ljobs)} of the calls)", "legacy"),
+    ):
+        p50, p99, mean = percentiles(samples[key])
         rows.append(
             (
-                f"plan one behaviour, tangram, {label}",
+                f"plan one behaviour, {label}",
                 f"p50 {p50:.3f} ms, p99 {p99:.3f} ms, mean {mean:.3f} ms",
                 f"p50 < {PLAN_P50_MS} ms, p99 < {PLAN_P99_MS} ms",
                 _ok(p50 < PLAN_P50_MS and p99 < PLAN_P99_MS),
             )
         )
-
-    start = perf_counter()
-    legacy = B.legacy_planner()
-    legacy_load = (perf_counter() - start) * 1000
-    ljobs = legacy_jobs(legacy, jobs)
-    p50, p99, mean = time_plans(legacy, ljobs, False)
-    rows.append(("import + compile the original (misty.hddl)", f"{legacy_load:.1f} ms", "", ""))
-    rows.append(
-        (
-            f"plan one behaviour, imported original ({len(ljobs)} of the calls)",
-            f"p50 {p50:.3f} ms, p99 {p99:.3f} ms, mean {mean:.3f} ms",
-            f"p50 < {PLAN_P50_MS} ms, p99 < {PLAN_P99_MS} ms",
-            _ok(p50 < PLAN_P50_MS and p99 < PLAN_P99_MS),
-        )
-    )
-
-    p50, p99, _ = noise_floor()
+        if key == "seeded":
+            rows.append(("import + compile the original (misty.hddl)", f"{legacy_load:.1f} ms", "", ""))
+    p50, p99, _ = percentiles(samples["noise"])
     rows.append(
         (
             "noise floor: fixed pure-Python work, same loop",

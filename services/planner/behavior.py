@@ -43,14 +43,14 @@ Symbolic = tuple[tuple[str, tuple[str, ...]], ...]
 # ---- results and errors ----------------------------------------------------------------------------
 
 
-class ScriptAction(msgspec.Struct, frozen=True):
+class ScriptAction(msgspec.Struct, frozen=True, gc=False):  # no cycles possible: see plan.py
     """One robot action as the paper writes it: its name and its arguments (strings and integers)."""
 
     name: str
     args: tuple[str | int, ...] = ()
 
 
-class ActionScript(msgspec.Struct, frozen=True):
+class ActionScript(msgspec.Struct, frozen=True, gc=False):
     """A behaviour. ``paper()`` is the paper's format; ``steps`` are the symbolic actions (phrase symbols,
     before wording) and ``trace`` the decomposition tree: step ``i`` is ``actionList[i]``, and each
     decomposition names the task, the method chosen, its bindings and the facts that satisfied it; its
@@ -337,9 +337,9 @@ class BehaviorPlanner:
         if seed is None:
             result = self.planner.solve(facts, tasks)
             rng = None
-        else:
-            result = self.planner.solve(facts, tasks, strategy="random", seed=seed)
+        else:  # one generator for the method choices and then the wordings
             rng = random.Random(seed)
+            result = self.planner.solve(facts, tasks, strategy="random", rng=rng)
         if result.status is not Status.SOLVED or result.plan is None:
             raise NoBehavior(
                 intent, self.unmet(intent, facts), "" if result.status is Status.NO_PLAN else result.reason

@@ -40,7 +40,7 @@ class Param(msgspec.Struct, frozen=True):
 # --- goal descriptions ----------------------------------------------------------------------------
 
 
-class Atom(msgspec.Struct, frozen=True, tag="atom"):
+class Atom(msgspec.Struct, frozen=True, tag="atom", gc=False):  # no cycles possible (see plan.py)
     predicate: str
     args: tuple[str, ...] = ()
     pos: Pos = NOWHERE

@@ -14,7 +14,10 @@ import msgspec
 from services.planner.model import Atom
 
 
-class Step(msgspec.Struct, frozen=True):
+# The plan types are trees of strings, numbers and tuples that never refer back up, so they cannot form
+# reference cycles: they stay out of the cyclic garbage collector (``gc=False``), which otherwise walks
+# the thousands of them a busy planner makes, time and again, for nothing.
+class Step(msgspec.Struct, frozen=True, gc=False):
     """One primitive action of the plan, in execution order."""
 
     id: int
@@ -22,7 +25,7 @@ class Step(msgspec.Struct, frozen=True):
     args: tuple[str, ...] = ()
 
 
-class Decomposition(msgspec.Struct, frozen=True):
+class Decomposition(msgspec.Struct, frozen=True, gc=False):
     """How one compound task was refined: the method, its bindings and the facts that satisfied it."""
 
     id: int
@@ -34,7 +37,7 @@ class Decomposition(msgspec.Struct, frozen=True):
     facts: tuple[Atom, ...] = ()
 
 
-class Plan(msgspec.Struct, frozen=True):
+class Plan(msgspec.Struct, frozen=True, gc=False):
     steps: tuple[Step, ...] = ()
     root: tuple[int, ...] = ()
     decompositions: tuple[Decomposition, ...] = ()
@@ -47,7 +50,7 @@ class Status(StrEnum):
     BOUND = "bound"  # the search hit a depth or size bound before it could decide
 
 
-class PlanResult(msgspec.Struct, frozen=True):
+class PlanResult(msgspec.Struct, frozen=True, gc=False):
     status: Status
     plan: Plan | None = None
     reason: str = ""

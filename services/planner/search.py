@@ -98,14 +98,19 @@ class Planner:
         max_depth: int | None = None,
         goal: Formula | None = None,
         params: Sequence[Param] = (),
+        rng: random.Random | None = None,
     ) -> PlanResult:
         """The first plan ``strategy`` finds: ``first`` tries methods in file order (deterministic),
-        ``random`` in an order drawn from ``seed`` (same seed, same plan)."""
+        ``random`` in an order drawn from ``seed`` (same seed, same plan), or from ``rng`` when given
+        (a caller that draws more from the same generator afterwards: seeding one costs microseconds)."""
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}; expected one of {', '.join(STRATEGIES)}")
         start = perf_counter()
         run = Run(timeout, max_depth)
-        rng = random.Random(seed) if strategy == "random" else None
+        if strategy != "random":
+            rng = None
+        elif rng is None:
+            rng = random.Random(seed)
         # The search allocates millions of small acyclic tuples (freed by reference counting); the
         # cyclic collector would walk them over and over, so it pauses until the search is done.
         roots = self._walk_roots(tasks) if self._walkable and goal is None and not params else None

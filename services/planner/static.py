@@ -116,6 +116,9 @@ def walk(
         return None
     finally:
         run.expansions += expansions
+        # `decompose` refers to itself through its closure: without this the cycle (and the lists it
+        # holds) would wait for the cyclic garbage collector, whose passes then cost the calls after.
+        decompose = None  # type: ignore[assignment]  # noqa: F841
     return _plan(steps, decs, top)
 
 
