@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import contextvars
+import gc
 import itertools
 from collections.abc import AsyncIterator, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Future
@@ -293,6 +294,10 @@ async def simulated_robots(
             await compare(
                 made, as_script("inform", "warm-up", WARM_UP_ACTIONS), scale
             )  # first connections and code paths are slow: not measured
+            # The models and scripts loaded by now stay to the end: out of the collector's full passes,
+            # which would stop the loop (and both robots' next commands) for tens of milliseconds.
+            gc.collect()
+            gc.freeze()
             yield made
         finally:
             for robot in made:

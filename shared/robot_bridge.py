@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextvars
+import gc
 import threading
 from collections.abc import Callable
 from concurrent.futures import TimeoutError as FutureTimeout
@@ -160,6 +161,10 @@ class RobotBridge:
         self.bus.subscribe(keys.script(robot), ActionScript, self._on_script, on_error=self._on_malformed)
         self.bus.subscribe(keys.cancel(robot), Cancel, self._on_cancel, on_error=self._on_malformed)
         self.bus.queryable(keys.capabilities(robot), None, lambda *_: self.capabilities())
+        # What is loaded by now lives as long as the bridge: out of the collector's full passes, which
+        # would otherwise stop the loop (and the robot's next command) for milliseconds at a time.
+        gc.collect()
+        gc.freeze()
         log.info("bridge ready", robot=robot, at=self.connection.address, http=self.http_url)
 
     def close(self) -> None:
