@@ -33,7 +33,7 @@ class Context:
         self.nodes: dict[int, Node] = {}
         self.position: dict[int, int] = {}  # step id → its index in the plan
         self.order: list[Step] = []  # the steps that run (a step with a duplicate id does not)
-        self._descendants: dict[int, tuple[int, ...]] = {}
+        self._extents: dict[int, tuple[int, int] | None] = {}
         self._orderings: dict[int, list[tuple[str, str]]] = {}  # by id() of a network of the model
         self._index()
 
@@ -52,20 +52,32 @@ class Context:
                 self.position[node.id] = len(self.order)
                 self.order.append(node)
 
-    def descendants(self, ident: int) -> tuple[int, ...]:
-        """Plan positions of the primitive actions under ``ident``, sorted (cycles are cut)."""
-        if ident in self._descendants:
-            return self._descendants[ident]
-        self._descendants[ident] = ()  # guards against a cycle, which is reported elsewhere
-        node = self.nodes.get(ident)
-        if isinstance(node, Step):
-            found: tuple[int, ...] = (self.position[ident],)
-        elif isinstance(node, Decomposition):
-            found = tuple(sorted(p for c in node.children for p in self.descendants(c)))
-        else:
-            found = ()
-        self._descendants[ident] = found
-        return found
+    def extent(self, ident: int) -> tuple[int, int] | None:
+        """Plan positions of the first and the last primitive action under ``ident`` (``None``: it has
+        none). Worked out without recursion, since plans nest tens of thousands of tasks deep, and once
+        per node; a cycle (reported elsewhere) is cut."""
+        known = self._extents
+        if ident in known:
+            return known[ident]
+        todo: list[tuple[int, bool]] = [(ident, False)]
+        while todo:
+            node_id, children_done = todo.pop()
+            if node_id in known and not children_done:
+                continue
+            node = self.nodes.get(node_id)
+            if isinstance(node, Step):
+                at = self.position[node_id]
+                known[node_id] = (at, at)
+            elif not isinstance(node, Decomposition):
+                known[node_id] = None
+            elif not children_done:
+                known[node_id] = None  # until its children are done: a cycle back to it finds None
+                todo.append((node_id, True))
+                todo.extend((c, False) for c in node.children if c not in known)
+            else:
+                found = [e for c in node.children if (e := known.get(c)) is not None]
+                known[node_id] = (min(e[0] for e in found), max(e[1] for e in found)) if found else None
+        return known[ident]
 
     def ordering(self, network: TaskNetwork) -> list[tuple[str, str]]:
         """Every (before, after) pair of subtask ids the network's ordering implies, transitively,

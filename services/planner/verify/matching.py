@@ -119,10 +119,10 @@ def _order_violation(ctx: Context, network: TaskNetwork, match: Match) -> str | 
     """The first ordering of ``network`` that the children's primitive actions break, in words."""
     names = {s.id: sub_name(s.id, i) for i, s in enumerate(network.subtasks)}
     for before, after in ctx.ordering(network):
-        b = ctx.descendants(match.children[before])
-        a = ctx.descendants(match.children[after])
-        if b and a and b[-1] > a[0]:
-            late, early = ctx.order[b[-1]].id, ctx.order[a[0]].id
+        b = ctx.extent(match.children[before])
+        a = ctx.extent(match.children[after])
+        if b and a and b[1] > a[0]:
+            late, early = ctx.order[b[1]].id, ctx.order[a[0]].id
             first, then = names[before], names[after]
             return (
                 f"ordering {first} < {then} is violated: step {late} (under {first}) "

@@ -29,9 +29,13 @@ class _Search:
     def __init__(self, world: World, formula: Formula, state: State, types: dict[str, str]) -> None:
         self.world, self.formula, self.state, self.types = world, formula, state, types
         self.atoms = [c for c in conjuncts(formula) if isinstance(c, Atom)]
-        self.facts: dict[str, list[Fact]] = {}
-        for f in state:
-            self.facts.setdefault(f[0], []).append(f)
+        self._facts: dict[str, list[Fact]] = {}  # by predicate, for those the atoms ask about
+
+    def facts(self, predicate: str) -> list[Fact]:
+        found = self._facts.get(predicate)
+        if found is None:
+            found = self._facts[predicate] = [f for f in self.state if f[0] == predicate]
+        return found
 
     def extend(self, binding: Binding) -> Binding | None:
         unbound = [v for v in self.types if v not in binding]
@@ -50,7 +54,7 @@ class _Search:
 
     def _matches(self, atom: Atom, binding: Binding) -> Iterator[Binding]:
         """Every extension of ``binding`` under which ``atom`` is one of the state's facts."""
-        for fact in self.facts.get(atom.predicate, ()):
+        for fact in self.facts(atom.predicate):
             if len(fact) != len(atom.args) + 1:
                 continue
             extended = dict(binding)

@@ -77,6 +77,10 @@ def apply(world: World, effect: Effect, state: State, binding: Mapping[str, str]
     adds: set[Fact] = set()
     deletes: set[Fact] = set()
     _collect(world, effect, state, dict(binding), adds, deletes)
+    deletes &= state
+    adds = {a for a in adds if a not in state or a in deletes}
+    if not adds and not deletes:
+        return state  # unchanged: shared, not copied (states can hold a hundred thousand facts)
     return (state - deletes) | adds
 
 

@@ -59,9 +59,9 @@ class Spans:
     def check_point(self, ident: int) -> Window:
         """Where a method's conditions may hold: from the start of the task's span up to its first
         primitive action (the whole span if it has none). See the module docstring."""
-        first = self.ctx.descendants(ident)
+        extent = self.ctx.extent(ident)
         span = self.span(ident)
-        return Window(min(span.lo, first[0]), first[0]) if first else span
+        return Window(min(span.lo, extent[0]), extent[0]) if extent else span
 
     def set_children(self, network: TaskNetwork, children: Mapping[str, int], outer: Window) -> None:
         """Give each child (by subtask id) the part of ``outer`` its siblings' primitive actions leave it."""
@@ -69,10 +69,10 @@ class Spans:
         for sub, child in children.items():
             lo, hi = 0, len(self.ctx.order)
             for before, after in ordering:
-                if after == sub and (d := self.ctx.descendants(children[before])):
-                    lo = max(lo, d[-1] + 1)
-                if before == sub and (d := self.ctx.descendants(children[after])):
-                    hi = min(hi, d[0])
+                if after == sub and (e := self.ctx.extent(children[before])):
+                    lo = max(lo, e[1] + 1)
+                if before == sub and (e := self.ctx.extent(children[after])):
+                    hi = min(hi, e[0])
             # The first parent to set a span keeps it: a task reached twice is reported elsewhere.
             self._spans.setdefault(child, outer.narrowed(lo, hi))
 

@@ -19,6 +19,7 @@ class World:
         # Asked for at every argument and quantifier, so each is worked out once per type.
         self._ancestors: dict[str, frozenset[str]] = {}
         self._members: dict[str, tuple[str, ...]] = {}
+        self._typed: dict[tuple[str, str], bool] = {}  # (object, type) -> has_type
 
     def ancestors(self, type_name: str) -> frozenset[str]:
         """``type_name``, every type above it, and ``object`` (the implicit root)."""
@@ -35,8 +36,13 @@ class World:
     def has_type(self, obj: str, type_name: str) -> bool:
         """Whether ``obj`` is of ``type_name`` (or of one of its subtypes, or of one of its ``either``
         alternatives)."""
-        wanted = frozenset(type_names(type_name))
-        return any(not wanted.isdisjoint(self.ancestors(t)) for t in self.types_of.get(obj, ()))
+        key = (obj, type_name)
+        found = self._typed.get(key)
+        if found is None:
+            wanted = frozenset(type_names(type_name))
+            found = any(not wanted.isdisjoint(self.ancestors(t)) for t in self.types_of.get(obj, ()))
+            self._typed[key] = found
+        return found
 
     def members(self, type_name: str) -> tuple[str, ...]:
         """Every object of ``type_name`` (subtypes included), in declaration order."""
