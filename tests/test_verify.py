@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import itertools
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -28,7 +30,7 @@ from services.planner.io.plan_format import (
 )
 from services.planner.plan import Decomposition, Plan, Step
 from services.planner.verify import verify
-from tests.conftest import IPC2020
+from tests.conftest import IPC2020, need
 
 DATA = Path(__file__).parent / "data" / "verify"
 IPC = IPC2020
@@ -798,3 +800,22 @@ def test_every_swap_and_argument_change_of_the_courier_plan_is_rejected() -> Non
                 args = (*step.args[:k], obj, *step.args[k + 1 :])
                 steps = (*plan.steps[:i], Step(step.id, step.name, args), *plan.steps[i + 1 :])
                 assert verify(DOMAIN, PROBLEM, Plan(steps, plan.root, plan.decompositions)), (i, k, obj)
+
+
+def test_a_plan_nested_thousands_deep_verifies_from_the_command_line(tmp_path: Path) -> None:
+    """Towers p12: 4,095 actions under a tree over 4,000 levels deep (Python's recursion limit is 1,000)."""
+    towers = need(IPC2020 / "total-order" / "Towers")
+    domain, problem = towers / "domain.hddl", towers / "pfile_12.hddl"
+    plan = tmp_path / "plan.txt"
+    run = [sys.executable, "-m", "sar.cli"]
+    planned = subprocess.run(
+        [*run, "plan", str(domain), str(problem)], capture_output=True, text=True, timeout=60
+    )
+    assert planned.returncode == 0, planned.stderr
+    plan.write_text(planned.stdout)
+    checked = subprocess.run(
+        [*run, "verify", str(domain), str(problem), str(plan)], capture_output=True, text=True, timeout=60
+    )
+    assert checked.returncode == 0, checked.stderr[-2000:]
+    assert "plan valid: 4095 actions" in checked.stdout
+    assert "Traceback" not in checked.stderr
