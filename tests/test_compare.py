@@ -1,10 +1,9 @@
 """`sar compare`: one script on the simulated Misty and the simulated NAO, through their bridges' drivers.
 
 The CLI runs a handful of scripts (files in the paper's format, and planned ones); then the behaviours of
-the tangram model go through both robots. Every distinct behaviour of the census (7158) takes about
-25 minutes on two cores (each script ~0.2 s even at 1/100 of real time: Misty's shortest motion is 0.1 s
-and both clients cost CPU), so by default a fixed sample runs: every 40th behaviour plus each intent's
-longest; ``SAR_COMPARE_CENSUS=1`` runs them all.
+the tangram model go through both robots, at 1/20 of real time. Every distinct behaviour of the census
+(7158) would take most of an hour on two cores, so by default a fixed sample runs: every 80th behaviour
+plus each intent's longest; ``SAR_COMPARE_CENSUS=1`` runs them all.
 """
 
 from __future__ import annotations
@@ -23,6 +22,10 @@ from shared.messages import ActionScript
 
 ROOT = Path(__file__).resolve().parents[1]
 SCALE = 0.01
+# The behaviours run at 1/20 of real time: faster squeezes their Pauses (200 ms → 2 ms at 1/100) below
+# the robots' own reply times (a Misty HTTP call takes 2–5 ms), so a part's commands, which go one after
+# another, pile up as they never would at real speed and the test would measure the squeeze.
+BEHAVIOUR_SCALE = 0.05
 
 
 def sar_compare(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
@@ -123,7 +126,7 @@ def _sample() -> list[tuple[str, ActionScript]]:
     every = [(intent, script) for intent, _, script in census_scripts()]
     if os.environ.get("SAR_COMPARE_CENSUS") == "1":
         return every
-    picked = {i for i in range(0, len(every), 40)}
+    picked = {i for i in range(0, len(every), 80)}
     longest: dict[str, int] = {}
     for i, (intent, script) in enumerate(every):
         best = longest.get(intent)
@@ -135,8 +138,8 @@ def _sample() -> list[tuple[str, ActionScript]]:
 @pytest.fixture(scope="module")
 def behaviours() -> list[Comparison]:
     async def run_all() -> list[Comparison]:
-        async with simulated_robots(SCALE) as robots:
-            return [await compare(robots, script, SCALE) for _, script in _sample()]
+        async with simulated_robots(BEHAVIOUR_SCALE) as robots:
+            return [await compare(robots, script, BEHAVIOUR_SCALE) for _, script in _sample()]
 
     return asyncio.run(run_all())
 
@@ -170,8 +173,8 @@ def test_both_robots_start_every_action_of_every_sampled_behaviour_within_50_ms(
     late = [c.script for c in behaviours if c.problems()]
 
     async def rerun() -> list[Comparison]:
-        async with simulated_robots(SCALE) as robots:
-            return [await compare(robots, script, SCALE) for script in late]
+        async with simulated_robots(BEHAVIOUR_SCALE) as robots:
+            return [await compare(robots, script, BEHAVIOUR_SCALE) for script in late]
 
     again = asyncio.run(rerun()) if late else []
     still = {(c.script.intent, c.script.description): c.problems() for c in again if c.problems()}
