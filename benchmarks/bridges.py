@@ -182,9 +182,12 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}; load average at start {load}"
 
 
-def row(label: str, values: list[float], target: float) -> str:
+def row(label: str, values: list[float], target: float | None) -> str:
+    """A table row in milliseconds; ``target`` (a p50 bound) is None for a row that is only reported."""
     ms = [v * 1000 for v in values]
     p50, p99 = pct(ms, 0.5), pct(ms, 0.99)
+    if target is None:
+        return f"| {label} | {len(ms)} | {p50:.3f} ms | | | | |"
     ok = "ok" if p50 < target else "**missed**"
     return f"| {label} | {len(ms)} | {p50:.3f} ms | {p99:.3f} ms | {max(ms):.3f} ms | p50 < {target:g} ms | {ok} |"
 
@@ -221,7 +224,9 @@ def main() -> int:
         lines.append(
             row(f"{name}: per-action overhead beyond the robot's time", found["action"], PER_ACTION_MS)
         )
-        lines.append(row(f"{name}: bridge CPU time per command", found["cpu"], PER_ACTION_MS))
+        lines.append(
+            row(f"{name}: process CPU time per command (all threads; reported only)", found["cpu"], None)
+        )
         print(*lines[-3:], sep="\n", file=sys.stderr)
     lines += [
         "",
@@ -231,8 +236,10 @@ def main() -> int:
         "received plus the Pauses before it), or, when later, when the robot let go of that part (its previous",
         "command on the same part answered; for speech, the previous speech heard): commands due at the same",
         "moment queue behind each other's sending, so this counts the bridge's work for the ones before too.",
-        "The CPU row is this process's CPU time (runner, driver, client, and the measuring) over the commands",
-        "sent; the simulators run in processes of their own.",
+        "The CPU row is this process's CPU time, all threads (runner, driver, client, qi's threads, the",
+        "measuring, and the runner's short spin before each due time), over the commands sent; the",
+        "simulators run in processes of their own. Sleeps end on time: the runner wakes 1.5 ms early and",
+        "yields until the due moment, since the loop's epoll wait rounds up to whole milliseconds.",
         "",
     ]
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -30,7 +30,7 @@ from functools import partial
 from typing import Any, Final
 
 from shared.messages import Action, ActionEvent, ActionScript, Event, Origin, ScriptEvent
-from shared.script_runner import METHODS, Done, Driver, ScriptRunner, Substitution
+from shared.script_runner import METHODS, Done, Driver, LoopClock, ScriptRunner, Substitution
 
 ROBOTS: Final = ("misty", "nao")
 MAX_START_DIFF: Final = 0.050  # s: the most two robots' starts of one action may differ
@@ -164,12 +164,13 @@ class ScaledClock:
 
     def __init__(self, scale: float) -> None:
         self.scale = scale
+        self._wall = LoopClock()  # the bridges' own clock, so sleeps end as precisely as theirs
 
     def time(self) -> float:
         return asyncio.get_running_loop().time() / self.scale
 
     async def sleep(self, seconds: float) -> None:
-        await asyncio.sleep(max(0.0, seconds * self.scale))
+        await self._wall.sleep(seconds * self.scale)
 
 
 class RecordingDriver:

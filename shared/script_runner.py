@@ -177,13 +177,26 @@ class Clock(Protocol):
 
 
 class LoopClock:
-    """The running event loop's monotonic time."""
+    """The running event loop's monotonic time, and sleeps that end on time.
+
+    The loop waits on epoll in whole milliseconds, rounded up, so a plain ``asyncio.sleep`` ends up to a
+    millisecond late, and every action due after a Pause would start that much late. This sleep wakes
+    ``SPIN`` seconds early and yields to the loop until the moment comes (the other tasks run meanwhile).
+    """
+
+    SPIN: Final = 0.0015
 
     def time(self) -> float:
         return asyncio.get_running_loop().time()
 
     async def sleep(self, seconds: float) -> None:
-        await asyncio.sleep(max(0.0, seconds))
+        loop = asyncio.get_running_loop()
+        end = loop.time() + seconds
+        if seconds > self.SPIN:
+            await asyncio.sleep(seconds - self.SPIN)
+        await asyncio.sleep(0)
+        while loop.time() < end:
+            await asyncio.sleep(0)
 
 
 class ManualClock:
