@@ -14,6 +14,7 @@ from shared.script_runner import (
     Done,
     Driver,
     DriverError,
+    LoopClock,
     ManualClock,
     ScriptRunner,
     Substitution,
@@ -443,3 +444,17 @@ def test_limits_clamp_and_refuse_undeclared_names() -> None:
         limits.clamp("head.yaw", 0)
     with pytest.raises(LimitError):
         limits.clamp("head.pitch", float("nan"))
+
+
+def test_the_loop_clock_never_wakes_early() -> None:
+    """Its sleeps end on time rather than up to a millisecond late (see LoopClock); never before time."""
+
+    async def body() -> list[float]:
+        clock, late = LoopClock(), []
+        for seconds in (0.0, 0.0005, 0.003, 0.02):
+            start = clock.time()
+            await clock.sleep(seconds)
+            late.append(clock.time() - start - seconds)
+        return late
+
+    assert all(x >= 0 for x in asyncio.run(body()))
