@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import argparse
 import gc
-import os
-import platform
 import random
 import statistics
 import sys
@@ -21,6 +19,8 @@ from pathlib import Path
 from time import perf_counter, perf_counter_ns
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from machine import describe as machine  # noqa: E402
 
 from services.planner import behavior as B  # noqa: E402
 from services.planner.io.parser import load_domain  # noqa: E402
@@ -30,22 +30,6 @@ RESULTS = Path(__file__).with_name("results") / "behavior.md"
 
 # Targets from the issue.
 PLAN_P50_MS, PLAN_P99_MS, LOAD_MS, ENUMERATE_S = 0.1, 0.5, 50.0, 2.0
-
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = " ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a"
-    return (
-        f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
-        f"Python {platform.python_version()}; load average at start {load}"
-    )
 
 
 def best_ms(fn, repeat: int = 7) -> tuple[float, float]:

@@ -23,8 +23,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import os
-import platform
 import re
 import subprocess
 import sys
@@ -34,6 +32,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from machine import describe as machine  # noqa: E402
 
 import sar.compare as C  # noqa: E402
 from shared.messages import ActionEvent, ActionScript, ScriptEvent  # noqa: E402
@@ -170,16 +170,6 @@ async def measure(name: str, scripts: list[ActionScript], scale: float, url: str
                 print(f"  {name}: {n}/{len(scripts)} scripts", file=sys.stderr)
         cpu = time.process_time() - cpu
         return {"first": firsts, "action": overheads, "cpu": [cpu / len(overheads)]}
-
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            cpu = line.split(":", 1)[1].strip()
-            break
-    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}; load average at start {load}"
 
 
 def row(label: str, values: list[float], target: float | None) -> str:

@@ -11,14 +11,14 @@ so the ratio is measured on the same bytes. Writes benchmarks/results/parse.md a
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from machine import describe as machine  # noqa: E402
 
 from services.planner.io.parser import _Build, parse  # noqa: E402
 from tests.test_ipc_models import model_files  # noqa: E402
@@ -33,12 +33,6 @@ def timed(read, texts: list[tuple[str, str]]) -> float:
     for text, name in texts:
         read(text, name)
     return time.perf_counter() - start
-
-
-def machine() -> str:
-    lines = Path("/proc/cpuinfo").read_text().splitlines()
-    cpu = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "?")
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()}"
 
 
 def main() -> int:
