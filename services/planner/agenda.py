@@ -12,13 +12,13 @@ CPython fast; calls are kept for what runs rarely.
 
 from __future__ import annotations
 
-import random
 from collections.abc import Callable, Iterator
 from time import perf_counter
 from typing import Any
 
 from services.planner.choice import Alternatives
 from services.planner.compile import SearchTimeout
+from services.planner.draws import Rng
 from services.planner.explain import facts_now
 from services.planner.interleave import without
 from services.planner.limits import Run
@@ -32,7 +32,7 @@ def run_agenda(
     run: Run,
     goal: Callable[[], bool] | None,
     alternatives: Alternatives,
-    rng: random.Random | None,
+    rng: Rng | None,
 ) -> Iterator[tuple[list, list]]:
     state = prog.state
     trail = state.trail
@@ -208,7 +208,7 @@ def _merge_cuts(outer: set[int] | None, inner: set[int] | None, depth: int) -> s
 _LATE = object()  # marks an alternative that completes a method's late bindings
 
 
-def _late_choices(item: tuple, rest: Any, rng: random.Random | None) -> Iterator[tuple]:
+def _late_choices(item: tuple, rest: Any, rng: Rng | None) -> Iterator[tuple]:
     """The ways to bind a method's next group of late parameters, each with the agenda it leads to."""
     step, b, uid, ctx = item[1], item[2], item[3], item[4]
     found = step.binder(b)
@@ -226,7 +226,7 @@ def _next_in_sequence(net: tuple, j: int, rest: Any) -> Any:
     return (item, ((SEQUENCE, left, None, -1, None), rest) if left else rest)
 
 
-def _sequence_choices(net: tuple, ready: list[int], rest: Any, rng: random.Random | None) -> Iterator[tuple]:
+def _sequence_choices(net: tuple, ready: list[int], rest: Any, rng: Rng | None) -> Iterator[tuple]:
     """Which ready task of a sequence goes next (network order, or shuffled)."""
     if rng is not None:
         ready = list(ready)

@@ -12,7 +12,6 @@ affect and gaze (and the task situations an intent reads) with the planner's enu
 from __future__ import annotations
 
 import difflib
-import random
 import tomllib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from itertools import product
@@ -22,6 +21,7 @@ from typing import Any, Protocol
 
 import msgspec
 
+from services.planner.draws import Draws, Rng
 from services.planner.io.parser import load_domain
 from services.planner.model import And, AndEffect, Atom, Domain, Formula, Method, Param, Subtask, is_var
 from services.planner.plan import Decomposition, Plan, Status, Step
@@ -177,7 +177,7 @@ class Renderer:
         self._fixed: dict[tuple[str, tuple[str, ...]], ScriptAction] = {}
         self._speech: dict[tuple[str, ...], tuple[str, ...]] = {}
 
-    def render(self, steps: Sequence[Step], rng: random.Random | None) -> tuple[ScriptAction, ...]:
+    def render(self, steps: Sequence[Step], rng: Rng | None) -> tuple[ScriptAction, ...]:
         out = []
         for s in steps:
             if s.name == "SayText" and len(s.args) == 3:
@@ -252,7 +252,7 @@ def explanation(script: ActionScript) -> str:
 
 
 class StepRenderer(Protocol):
-    def render(self, steps: Sequence[Step], rng: random.Random | None) -> tuple[ScriptAction, ...]: ...
+    def render(self, steps: Sequence[Step], rng: Rng | None) -> tuple[ScriptAction, ...]: ...
 
 
 class BehaviorPlanner:
@@ -338,7 +338,7 @@ class BehaviorPlanner:
             result = self.planner.solve(facts, tasks)
             rng = None
         else:  # one generator for the method choices and then the wordings
-            rng = random.Random(seed)
+            rng = Draws(seed)
             result = self.planner.solve(facts, tasks, strategy="random", rng=rng)
         if result.status is not Status.SOLVED or result.plan is None:
             raise NoBehavior(
@@ -346,7 +346,7 @@ class BehaviorPlanner:
             )
         return self._script(intent, result.plan, rng)
 
-    def _script(self, intent: str, plan: Plan, rng: random.Random | None) -> ActionScript:
+    def _script(self, intent: str, plan: Plan, rng: Rng | None) -> ActionScript:
         return ActionScript(
             intent,
             self._describe(intent, plan),
@@ -372,7 +372,7 @@ class BehaviorPlanner:
         return ActionScript(intent, f"{intent} (enumerated)", self.renderer.render(steps, None), steps)
 
     def script_of(self, intent: str, plan: Plan, seed: int | None = None) -> ActionScript:
-        return self._script(intent, plan, random.Random(seed) if seed is not None else None)
+        return self._script(intent, plan, Draws(seed) if seed is not None else None)
 
     # -- diagnosis (only on the failure path) --
     def unmet(self, intent: str, facts: Iterable[Atom]) -> list[str]:
@@ -486,7 +486,7 @@ class LegacyRenderer:
     def __init__(self, lexicon: Any) -> None:
         self.lexicon = lexicon
 
-    def render(self, steps: Sequence[Step], rng: random.Random | None) -> tuple[ScriptAction, ...]:
+    def render(self, steps: Sequence[Step], rng: Rng | None) -> tuple[ScriptAction, ...]:
         return tuple(ScriptAction(*self.lexicon.render_step(s.name, s.args)) for s in steps)
 
 

@@ -7,10 +7,10 @@ facts that hold now (a stable reorder, so nothing is ever dropped).
 
 from __future__ import annotations
 
-import random
 from collections.abc import Callable, Iterator
 
 from services.planner.compile import conjuncts
+from services.planner.draws import Rng
 from services.planner.model import Formula
 from services.planner.program import CMethod, CTask, Program
 
@@ -22,7 +22,7 @@ def first(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[s
     return task.alternatives(args)
 
 
-def shuffled(rng: random.Random) -> Alternatives:
+def shuffled(rng: Rng) -> Alternatives:
     """Every applicable (method, binding) pair of a task, in an order drawn from ``rng``."""
 
     def alternatives(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:

@@ -9,13 +9,13 @@ before its first step (other tasks may have run since it was chosen).
 
 from __future__ import annotations
 
-import random
 from collections.abc import Callable, Iterator
 from time import perf_counter
 from typing import Any
 
 from services.planner.choice import Alternatives
 from services.planner.compile import SearchTimeout
+from services.planner.draws import Rng
 from services.planner.explain import facts_now
 from services.planner.limits import Run
 from services.planner.program import PRIMITIVE, CMethod, CTask, Program
@@ -28,7 +28,7 @@ def run_interleaved(
     run: Run,
     goal: Callable[[], bool] | None,
     alternatives: Alternatives,
-    rng: random.Random | None,
+    rng: Rng | None,
 ) -> Iterator[tuple[list, list]]:
     state = prog.state
     trail = state.trail
@@ -134,7 +134,7 @@ def _opened(ctx: tuple | None, steps: list) -> list[list] | None:
     return opened
 
 
-def _shuffle_choices(choices: Iterator[tuple], rng: random.Random) -> Iterator[tuple]:
+def _shuffle_choices(choices: Iterator[tuple], rng: Rng) -> Iterator[tuple]:
     found = list(choices)
     rng.shuffle(found)
     return iter(found)

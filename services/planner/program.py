@@ -71,7 +71,7 @@ class CMethod:
         "check",
         "deletes",
         "facts",
-        "facts_seen",
+        "walk_seen",
         "late",
     )
 
@@ -94,7 +94,7 @@ class CMethod:
         # The positive atoms of a literal-only precondition, as templates like ``deletes``: under the
         # chosen bindings they are the facts that satisfied it.
         self.facts: tuple[tuple[str, tuple[int | tuple[str], ...]], ...] = ()
-        self.facts_seen: dict[tuple[str, ...], tuple[Atom, ...]] = {}  # ``facts`` by bindings (static.py)
+        self.walk_seen: dict[tuple[str, ...], Any] = {}  # what static.py's walk remembers, by bindings
         self.late = False  # whether some parameters are bound late, right before a later subtask
 
 
@@ -114,7 +114,7 @@ class LateStep:
 class CTask:
     """A compound task and its methods, in file order."""
 
-    __slots__ = ("name", "methods", "recursive", "alternatives")
+    __slots__ = ("name", "methods", "recursive", "alternatives", "walk_seen")
 
     def __init__(self, name: str) -> None:
         self.name = name
@@ -122,6 +122,7 @@ class CTask:
         # ``alternatives(args)`` yields ``(method, bindings)`` for every method in file order
         self.alternatives: Any = None
         self.recursive = False  # whether it can occur below itself (only then can it cycle)
+        self.walk_seen: dict[tuple[str, ...], Any] = {}  # what static.py's walk remembers, by arguments
 
 
 class Program:

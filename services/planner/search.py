@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import gc
 import math
-import random
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from time import perf_counter
 from typing import Any
@@ -39,6 +38,7 @@ import msgspec
 
 from services.planner.agenda import run_agenda
 from services.planner.choice import first, protecting, shuffled
+from services.planner.draws import Draws, Rng
 from services.planner.explain import build_plan
 from services.planner.interleave import run_interleaved
 from services.planner.limits import Run
@@ -98,11 +98,11 @@ class Planner:
         max_depth: int | None = None,
         goal: Formula | None = None,
         params: Sequence[Param] = (),
-        rng: random.Random | None = None,
+        rng: Rng | None = None,
     ) -> PlanResult:
         """The first plan ``strategy`` finds: ``first`` tries methods in file order (deterministic),
         ``random`` in an order drawn from ``seed`` (same seed, same plan), or from ``rng`` when given
-        (a caller that draws more from the same generator afterwards: seeding one costs microseconds)."""
+        (a caller that draws more from the same generator afterwards, such as the wordings)."""
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}; expected one of {', '.join(STRATEGIES)}")
         start = perf_counter()
@@ -110,7 +110,7 @@ class Planner:
         if strategy != "random":
             rng = None
         elif rng is None:
-            rng = random.Random(seed)
+            rng = Draws(seed)
         # The search allocates millions of small acyclic tuples (freed by reference counting); the
         # cyclic collector would walk them over and over, so it pauses until the search is done.
         roots = self._walk_roots(tasks) if self._walkable and goal is None and not params else None
@@ -180,7 +180,7 @@ class Planner:
         facts: Iterable[Atom],
         roots: list[tuple[CTask, tuple[str, ...]]],
         run: Run,
-        rng: random.Random | None,
+        rng: Rng | None,
     ) -> Plan | None:
         prog = self.program(True)
         prog.state.reset([(a.predicate, a.args) for a in facts])
@@ -195,7 +195,7 @@ class Planner:
         run: Run,
         goal: Formula | None,
         params: Sequence[Param],
-        rng: random.Random | None,
+        rng: Rng | None,
         interleave: bool = False,
     ) -> Iterator[Plan]:
         """Plans in search order. A partial-order problem is first searched *sequenced* (each network's
