@@ -3,13 +3,24 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import msgspec
 import pytest
 from lark import Lark
 
+from services.planner.behavior import MODELS
 from services.planner.errors import HddlError
-from services.planner.io.parser import GRAMMAR, _Build, load_domain, parse, parse_domain, parse_problem
+from services.planner.io.drive import Unparsed
+from services.planner.io.parser import (
+    GRAMMAR,
+    _Build,
+    _frontend,
+    load_domain,
+    parse,
+    parse_domain,
+    parse_problem,
+)
 from services.planner.model import (
     TRUE,
     And,
@@ -271,6 +282,28 @@ def test_fast_tokens_agree_with_plain_grammar(ipc2020) -> None:
             text = f.read_text()
             slow = _Build(str(f)).transform(plain.parse(text))
             assert _strip(parse(text, str(f))) == _strip(slow), f
+
+
+def test_our_lalr_loop_reads_what_larks_own_loop_reads(ipc2020) -> None:
+    """Positions included: our models and a domain and problem of every IPC 2020 folder."""
+    frontend = _frontend()
+    files = [*MODELS]
+    for folder in sorted(p for p in ipc2020.glob("*/*") if p.is_dir()):
+        by_size = sorted(folder.glob("*.hddl"), key=lambda f: f.stat().st_size)
+        files += [f for f in by_size if "domain" in f.name][:1] + [
+            f for f in by_size if "domain" not in f.name
+        ][:1]
+    for f in files:
+        text = Path(f).read_text()
+        frontend.build.file = str(f)
+        assert frontend.driver.parse(text) == frontend.lark.parse(text), f
+
+
+def test_text_our_loop_refuses_gets_larks_error() -> None:
+    with pytest.raises(Unparsed):
+        _frontend().driver.parse("(define (domain d) (:action a :parameters (?x) :effect (and (p ?x)))")
+    with pytest.raises(HddlError, match="unexpected end of file"):
+        parse("(define (domain d) (:action a :parameters (?x) :effect (and (p ?x)))")
 
 
 def _strip(value):

@@ -10,7 +10,7 @@ the token, builds one compiled pattern per parser state on first use, and counts
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Container, Iterator
 from typing import Any
 
 from lark.exceptions import UnexpectedCharacters
@@ -31,9 +31,15 @@ class HddlLexer(Lexer):
         self.by_state: dict[int, re.Pattern[str]] = {}
         self.skip = re.compile(_SKIP)
 
-    def _pattern(self, parse_state: Any) -> re.Pattern[str]:
-        """The compiled alternation of the terminals acceptable in this parser state, best first."""
-        accepts = parse_state.parse_conf.states[parse_state.position]
+    def pattern(self, state: int, accepts: Container[str]) -> re.Pattern[str]:
+        """The compiled alternation of the terminals acceptable in parser state ``state`` (whose
+        parse-table row is ``accepts``), best first; built on first use."""
+        found = self.by_state.get(state)
+        if found is None:
+            found = self.by_state[state] = self._pattern(accepts)
+        return found
+
+    def _pattern(self, accepts: Container[str]) -> re.Pattern[str]:
         alternatives = [f"(?P<{t.name}>{t.pattern.to_regexp()})" for t in self.terminals if t.name in accepts]
         # A state that accepts only the end of input gets a pattern that never matches.
         return re.compile(_SKIP + "(?:" + ("|".join(alternatives) or "(?!)") + ")")
@@ -47,10 +53,10 @@ class HddlLexer(Lexer):
             state = parser_state.position
             pattern = by_state.get(state)
             if pattern is None:
-                pattern = by_state[state] = self._pattern(parser_state)
+                pattern = self.pattern(state, parser_state.parse_conf.states[state])
             m = pattern.match(text, pos)
             if m is None:
-                pos, line, line_start = self._skip(text, pos, line, line_start)
+                pos, line, line_start = self.skip_blank(text, pos, line, line_start)
                 if pos >= end:
                     return
                 raise UnexpectedCharacters(
@@ -75,7 +81,7 @@ class HddlLexer(Lexer):
                 line_start = text.rindex("\n", start, pos) + 1
             yield token
 
-    def _skip(self, text: str, pos: int, line: int, line_start: int) -> tuple[int, int, int]:
+    def skip_blank(self, text: str, pos: int, line: int, line_start: int) -> tuple[int, int, int]:
         """Move past whitespace and comments (to report an error at the real offending character)."""
         new = self.skip.match(text, pos).end()  # type: ignore[union-attr]
         breaks = text.count("\n", pos, new)

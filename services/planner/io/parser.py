@@ -18,6 +18,7 @@ from lark.exceptions import UnexpectedEOF, UnexpectedInput, UnexpectedToken
 
 from services.planner.errors import Diagnostic, HddlError, excerpt
 from services.planner.io.compose import compose
+from services.planner.io.drive import Driver, Unparsed
 from services.planner.io.lexer import HddlLexer
 from services.planner.model import (
     TRUE,
@@ -473,10 +474,15 @@ class _Frontend:
             maybe_placeholders=False,
             cache=True,  # the parse table, keyed by grammar and lark version, kept in the temp folder
         )
+        self.driver = Driver(self.lark)
 
     def parse(self, text: str, file: str) -> tuple[Domain | Problem, list[Diagnostic]]:
         self.build.file, self.build.problems = file, []
-        return self.lark.parse(text), self.build.problems
+        try:
+            return self.driver.parse(text), self.build.problems
+        except Unparsed:  # lark's own loop raises the exception that names what was expected where
+            self.build.problems = []
+            return self.lark.parse(text), self.build.problems
 
 
 _local = threading.local()
