@@ -90,3 +90,36 @@ def test_effect_free_search_is_cut_by_the_timeout_and_the_depth_bound():
     domain, problem = _fan(3, "(good o0) (good o1)", task="deeper")
     assert plan(domain, problem, max_depth=1).status is Status.BOUND
     assert plan(domain, problem, max_depth=2).status is Status.SOLVED
+
+
+LEAF = """
+(define (domain leafy) (:requirements :typing)
+  (:types thing)
+  (:predicates (ready))
+  (:task wrap :parameters ()) (:task say :parameters (?x - thing))
+  (:method wrap-it :parameters () :task (wrap) :precondition (ready) :ordered-subtasks (and (say a) (say b)))
+  (:method say-it :parameters (?x - thing) :task (say ?x) :ordered-subtasks (and (speak ?x) (speak ?x)))
+  (:action speak :parameters (?x - thing)))
+"""
+
+
+def test_a_leaf_decomposition_worked_out_once_still_counts_for_the_depth_bound_and_the_trace():
+    domain = parse_domain(LEAF)
+    problem = parse_problem(
+        "(define (problem p) (:domain leafy) (:objects a b - thing) (:htn :ordered-subtasks (and (wrap))) (:init (ready)))"
+    )
+    assert plan(domain, problem, max_depth=1).status is Status.BOUND
+    for _ in range(2):  # the second time from what the first remembered
+        result = plan(domain, problem, max_depth=2)
+        assert result.status is Status.SOLVED
+        assert [(s.name, s.args) for s in result.plan.steps] == [("speak", ("a",))] * 2 + [
+            ("speak", ("b",))
+        ] * 2
+        by_task = {d.args: d for d in result.plan.decompositions if d.task == "say"}
+        assert by_task[("a",)].children == (0, 1) and by_task[("b",)].children == (2, 3)
+        assert by_task[("b",)].bindings == {"?x": "b"}
+        assert verify(domain, problem, result.plan) == []
+    unready = parse_problem(
+        "(define (problem p) (:domain leafy) (:objects a b - thing) (:htn :ordered-subtasks (and (wrap))) (:init))"
+    )
+    assert plan(domain, unready).status is Status.NO_PLAN
