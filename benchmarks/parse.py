@@ -57,7 +57,7 @@ def main() -> int:
     rows = [
         "| reader | files | MB | seconds | MB/s |",
         "|---|---:|---:|---:|---:|",
-        f"| ours (lark LALR + own contextual lexer + whole-atom tokens), whole set | {len(texts)} | {size:.1f} | {ours:.1f} | {size / ours:.2f} |",
+        f"| ours (lark's LALR table, our loop and contextual lexer, whole-atom tokens), whole set | {len(texts)} | {size:.1f} | {ours:.1f} | {size / ours:.2f} |",
         f"| ours, every {args.sample}th file | {len(sample)} | {sample_size:.1f} | {ours_sample:.1f} | {sample_size / ours_sample:.2f} |",
         f"| plain lark LALR (contextual lexer, tree + transform), same files | {len(sample)} | {sample_size:.1f} | {plain_sample:.1f} | {sample_size / plain_sample:.2f} |",
     ]

@@ -485,9 +485,18 @@ class LegacyRenderer:
 
     def __init__(self, lexicon: Any) -> None:
         self.lexicon = lexicon
+        self._done: dict[tuple[str, tuple[str, ...]], ScriptAction] = {}  # one wording each: by step
 
     def render(self, steps: Sequence[Step], rng: Rng | None) -> tuple[ScriptAction, ...]:
-        return tuple(ScriptAction(*self.lexicon.render_step(s.name, s.args)) for s in steps)
+        done = self._done
+        out = []
+        for s in steps:
+            key = (s.name, s.args)
+            action = done.get(key)
+            if action is None:
+                action = done[key] = ScriptAction(*self.lexicon.render_step(s.name, s.args))
+            out.append(action)
+        return tuple(out)
 
 
 def legacy_planner(path: str | Path = LEGACY_MODEL) -> BehaviorPlanner:
@@ -504,7 +513,7 @@ def legacy_planner(path: str | Path = LEGACY_MODEL) -> BehaviorPlanner:
     known = {c.name for c in imported.domain.constants}
     objects = [Param(p, "phrase") for p in pieces if p not in known]
     tasks = {t.name for t in imported.domain.tasks}
-    atoms: dict[tuple[str, ...], Atom] = {}
+    atoms: dict[tuple[str, ...], Atom] = {}  # our fact -> the original's
 
     def state_facts(state: Mapping[str, object], intent: str | None) -> tuple[Atom, ...]:
         try:
@@ -513,10 +522,10 @@ def legacy_planner(path: str | Path = LEGACY_MODEL) -> BehaviorPlanner:
             raise BadState(err.problems) from None
         out = []
         for fact in ours:
-            legacy = _legacy_fact(fact)
-            atom = atoms.get(legacy)
+            atom = atoms.get(fact)
             if atom is None:
-                atom = atoms[legacy] = Atom(legacy[0], legacy[1:])
+                legacy = _legacy_fact(fact)
+                atom = atoms[fact] = Atom(legacy[0], legacy[1:])
             out.append(atom)
         return tuple(out)
 
