@@ -3,7 +3,8 @@
 Writes ``benchmarks/results/behavior.md`` with the machine it ran on. Planning is timed per call over
 states drawn (seeded) from the same space `sar behaviors` counts, through the whole pipeline: state to
 facts, decomposition, rendering, and the trace. Nothing is cached per input state (what is remembered
-is a function of the model alone: rendered fixed actions, and each method's precondition facts by binding).
+is a function of the model alone: rendered fixed actions; per method and binding its precondition facts,
+trace bindings and checked body; per task and arguments a leaf decomposition that reads no state).
 
     .venv/bin/python benchmarks/behavior.py [--calls N] [--out FILE]
 """
@@ -211,8 +212,10 @@ def main() -> int:
         "",
         "Planning is timed per call over states drawn with a fixed seed from that space, through the whole",
         "pipeline (state to facts, decomposition with its trace, rendering); nothing is cached per input",
-        "state (what the planner remembers is a function of the model alone: rendered fixed actions, and the",
-        "facts of each method's precondition by binding). The behaviour models change no state, so the",
+        "state. What the planner remembers is a function of the model alone: rendered fixed actions; per",
+        "method and binding its precondition's facts, trace bindings and body with the actions' arguments",
+        "checked; per task and arguments a decomposition that reads no state and has no choice (a leaf of",
+        "actions). Which methods apply is evaluated on every call. The behaviour models change no state, so the",
         "planner walks their task trees (`services/planner/static.py`); its first plans are the agenda",
         "search's (tested on every behaviour). The original is planned through the same API",
         "(`legacy_planner`), on the calls whose intent it has.",
