@@ -22,12 +22,8 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
-import re
-import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -120,40 +116,6 @@ def pct(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
 
 
-SIMULATORS = {
-    "misty": lambda scale: [
-        "-m",
-        "services.misty_bridge.simulator",
-        "--port",
-        "0",
-        "--speed",
-        f"{1 / scale:g}",
-    ],
-    "nao": lambda scale: ["-m", "services.nao_bridge.simulator", "--port", "0", "--scale", f"{scale:g}"],
-}
-
-
-@contextlib.contextmanager
-def simulator(name: str, scale: float) -> Iterator[str]:
-    """The robot's simulator in a process of its own (as a robot is a machine of its own); its URL."""
-    proc = subprocess.Popen(
-        [sys.executable, *SIMULATORS[name](scale)],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-    )
-    try:
-        line = proc.stdout.readline() if proc.stdout else ""
-        found = re.search(r"(tcp|http)://[\w.]+:\d+", line)
-        if found is None:
-            raise RuntimeError(f"the {name} simulator did not start: {line!r}")
-        yield found.group(0)
-    finally:
-        proc.terminate()
-        proc.wait(10)
-
-
 async def measure(name: str, scripts: list[ActionScript], scale: float, url: str) -> dict[str, list[float]]:
     async with C.simulated_robots(scale, robots=[name], urls={name: url}) as (robot,):
         for script in scripts[:20]:  # warm-up: first connections and code paths
@@ -208,8 +170,8 @@ def main() -> int:
         "|---|---|---|---|---|---|---|",
     ]
     for name in C.ROBOTS:
-        with simulator(name, args.scale) as url:
-            found = asyncio.run(measure(name, scripts, args.scale, url))
+        with C.simulator_processes(args.scale, robots=[name]) as urls:
+            found = asyncio.run(measure(name, scripts, args.scale, urls[name]))
         lines.append(row(f"{name}: script received → first robot call", found["first"], FIRST_CALL_MS))
         lines.append(
             row(f"{name}: per-action overhead beyond the robot's time", found["action"], PER_ACTION_MS)

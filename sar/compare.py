@@ -10,10 +10,12 @@ For each action and robot the comparison keeps: the driver calls and the raw rob
 what was substituted and what skipped (with why). An action is *lost* when a robot reports neither that it
 started, nor that it was skipped or failed, by the end of the script: that is what must never happen.
 
-``scale`` (< 1: faster) shrinks every simulated duration alike: speech (both simulators), motion
-(Misty's ``Timing``, NAO's simulator) and ``Pause`` (a :class:`ScaledClock` for the runners). Times are
-reported as measured (wall clock), not divided by the scale: what the clients and simulators add in
-latency does not shrink with it.
+``scale`` (< 1: faster) shrinks every simulated duration alike: speech (both simulators), motion (NAO's
+simulator; Misty's driver waits out its ``Duration`` on the scaled clock) and ``Pause`` (a
+:class:`ScaledClock` for the runners). The robots receive the commands a real robot would, real durations
+and all, so nothing is clamped for being short (a clamp would be counted in :attr:`Comparison.clamps`).
+Times are reported as measured (wall clock), not divided by the scale: what the clients and simulators
+add in latency does not shrink with it.
 """
 
 from __future__ import annotations
@@ -22,16 +24,22 @@ import asyncio
 import contextvars
 import gc
 import itertools
-from collections.abc import AsyncIterator, Iterable, Iterator, Mapping, Sequence
+import re
+import subprocess
+import sys
+from collections import Counter
+from collections.abc import AsyncIterator, Awaitable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Future
-from contextlib import AsyncExitStack, asynccontextmanager
+from contextlib import AsyncExitStack, asynccontextmanager, contextmanager
 from dataclasses import dataclass, field
 from functools import partial
+from pathlib import Path
 from typing import Any, Final
 
 from shared.messages import Action, ActionEvent, ActionScript, Event, Origin, ScriptEvent
 from shared.script_runner import METHODS, Done, Driver, LoopClock, ScriptRunner, Substitution
 
+ROOT: Final = Path(__file__).resolve().parents[1]
 ROBOTS: Final = ("misty", "nao")
 MAX_START_DIFF: Final = 0.050  # s: the most two robots' starts of one action may differ
 TERMINAL: Final = frozenset({"finished", "failed", "cancelled", "preempted"})
@@ -99,6 +107,8 @@ class Comparison:
     actions: list[ActionComparison]
     script_status: dict[str, str]
     scale: float = 1.0
+    clamps: dict[str, dict[str, int]] = field(default_factory=dict)
+    """Per robot, the commands its driver clamped into the robot's limits during the script, by limit."""
 
     @property
     def max_start_diff(self) -> float:
@@ -128,6 +138,7 @@ class Comparison:
             "max_start_diff_ms": round(self.max_start_diff * 1000, 3),
             "script": self.script_status,
             "problems": self.problems(),
+            "clamps": self.clamps,
             "actions": [
                 {
                     "index": a.index,
@@ -271,7 +282,12 @@ async def simulated_robots(
     scale: float = 1.0, robots: Sequence[str] = ROBOTS, urls: Mapping[str, str] | None = None
 ) -> AsyncIterator[list[Robot]]:
     """Start each robot's simulator on a free loopback port (or connect to the one ``urls`` names, e.g.
-    a simulator in a process of its own, started at the same ``scale``), its client, driver and runner."""
+    a simulator in a process of its own, started at the same ``scale``), its client, driver and runner.
+
+    Simulators in this process share its loop (Misty's), its GIL (NAO's qi threads) and its garbage
+    collector with both robots' clients, so their work shows as the robots' latency: over the first 2000
+    behaviours of the census, the largest start difference per behaviour p99 8.7 ms here, 6.4 ms with
+    :func:`simulator_processes` (``benchmarks/compare_census.py``)."""
     if scale <= 0:
         raise ValueError("scale must be positive")
     origin = Origin(service="sar-compare", instance="compare")
@@ -331,8 +347,11 @@ async def _misty(stack: AsyncExitStack, scale: float, url: str | None = None) ->
     await client.start()
     stack.push_async_callback(client.close)
     await asyncio.wait_for(client.subscribed.wait(), 10)
-    t = Timing()
-    return MistyDriver(client, Timing(look=t.look * scale, tilt=t.tilt * scale, point=t.point * scale))
+
+    def sleep(seconds: float) -> Awaitable[None]:  # a move's Duration, in the simulation's time
+        return asyncio.sleep(seconds * scale)
+
+    return MistyDriver(client, Timing(), sleep=sleep)
 
 
 async def _nao(stack: AsyncExitStack, scale: float, url: str | None = None) -> Driver:
@@ -350,6 +369,45 @@ async def _nao(stack: AsyncExitStack, scale: float, url: str | None = None) -> D
     return NaoDriver(_NaoCalls(client))
 
 
+def _simulator_command(name: str, scale: float) -> list[str]:
+    if name == "misty":
+        return ["-m", "services.misty_bridge.simulator", "--port", "0", "--speed", repr(1 / scale)]
+    return ["-m", "services.nao_bridge.simulator", "--port", "0", "--scale", repr(scale)]
+
+
+@contextmanager
+def simulator_processes(scale: float = 1.0, robots: Sequence[str] = ROBOTS) -> Iterator[dict[str, str]]:
+    """Each robot's simulator in a process of its own on a free loopback port, as a robot is a machine of
+    its own: the ``urls`` for :func:`simulated_robots`. Stopped (SIGTERM) when the block ends."""
+    procs: list[subprocess.Popen[str]] = []
+    try:
+        urls: dict[str, str] = {}
+        for name in robots:
+            proc = subprocess.Popen(
+                [sys.executable, *_simulator_command(name, scale)],
+                cwd=ROOT,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                text=True,
+            )
+            procs.append(proc)
+            line = proc.stdout.readline() if proc.stdout else ""
+            found = re.search(r"(tcp|http)://[\w.]+:\d+", line)
+            if found is None:
+                raise RuntimeError(f"the {name} simulator did not start: {line!r}")
+            urls[name] = found.group(0)
+        yield urls
+    finally:
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
 # ---- one comparison --------------------------------------------------------------------------------
 _ids = itertools.count()
 
@@ -357,10 +415,12 @@ _ids = itertools.count()
 async def compare(robots: Sequence[Robot], script: ActionScript, scale: float = 1.0) -> Comparison:
     """Run ``script`` on every robot at once and compare what each did."""
     loop = asyncio.get_running_loop()
+    clamped: dict[str, Counter[str]] = {}
     for robot in robots:
         robot.events.clear()
         robot.done.clear()
         robot.driver.pending.clear()
+        clamped[robot.name] = Counter(robot.driver.limits.clamped)
     t0 = loop.time()
     for robot in robots:
         assert robot.runner is not None
@@ -378,7 +438,8 @@ async def compare(robots: Sequence[Robot], script: ActionScript, scale: float = 
                 _apply(outcomes[event.index], robot.driver, event, t - t0, script.actionList[event.index])
         for a, o in zip(actions, outcomes, strict=True):
             a.robots[robot.name] = o
-    return Comparison(script, actions, status, scale)
+    clamps = {r.name: dict(r.driver.limits.clamped - clamped[r.name]) for r in robots}
+    return Comparison(script, actions, status, scale, {r: c for r, c in clamps.items() if c})
 
 
 def _apply(o: Outcome, driver: RecordingDriver, event: ActionEvent, t: float, action: Action) -> None:

@@ -6,11 +6,18 @@ declared range is an error rather than a pass-through: an undeclared joint has n
 
     LIMITS = Limits({"head.pitch": Range(-40, 26, "deg"), "arm.velocity": Range(0, 100, "%")})
     pitch = LIMITS.clamp("head.pitch", -55)      # -40, and a warning naming the clamp
+    LIMITS.clamped                               # Counter({"head.pitch": 1}): every clamp, by name
+
+Every clamp is counted (:attr:`Limits.clamped`, by name) and logged, but not every one on a line of its
+own: a limit's 1st, 10th, 100th, 1000th … clamp is logged, each with ``times`` (its clamps so far). A
+mapping or calibration that clamps every command of a kind still shows at once and keeps showing, in a
+few lines rather than one a command; the counts have the rest.
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -50,6 +57,8 @@ class Limits:
     """A robot's declared ranges by name (e.g. ``head.pitch``); see the module docstring."""
 
     ranges: Mapping[str, Range] = field(default_factory=dict)
+    clamped: Counter[str] = field(default_factory=Counter, compare=False, repr=False)
+    """How many values each name's range has clamped (changed) so far."""
 
     def __getitem__(self, name: str) -> Range:
         try:
@@ -58,16 +67,27 @@ class Limits:
             raise LimitError(f"no declared limit for {name!r}; declared: {', '.join(self.ranges)}") from None
 
     def clamp(self, name: str, value: float) -> float:
-        """``value`` clamped into the range of ``name``; a clamp that changes it is logged (a mapping bug
-        or an uncalibrated robot is worth seeing)."""
+        """``value`` clamped into the range of ``name``; a clamp that changes it is counted and logged (a
+        mapping bug or an uncalibrated robot is worth seeing; see the module docstring for how often)."""
         if not isinstance(value, int | float) or not math.isfinite(value):
             raise LimitError(f"{name}: {value!r} is not a finite number")
         limit = self[name]
         clamped = limit.clamp(value)
         if clamped != value:
-            log.warning("command clamped", limit=name, asked=value, sent=clamped, range=str(limit))
+            self.clamped[name] += 1
+            times = self.clamped[name]
+            if _is_power_of_ten(times):
+                log.warning(
+                    "command clamped", limit=name, asked=value, sent=clamped, range=str(limit), times=times
+                )
         return clamped
 
     def clamp_all(self, values: Mapping[str, float]) -> dict[str, float]:
         """Each of ``values`` clamped by its own name."""
         return {name: self.clamp(name, value) for name, value in values.items()}
+
+
+def _is_power_of_ten(n: int) -> bool:
+    while n % 10 == 0:
+        n //= 10
+    return n == 1

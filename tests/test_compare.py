@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -22,9 +23,10 @@ from shared.messages import ActionScript
 
 ROOT = Path(__file__).resolve().parents[1]
 SCALE = 0.01
-# The behaviours run at 1/20 of real time: faster squeezes their Pauses (200 ms → 2 ms at 1/100) below
-# the robots' own reply times (a Misty HTTP call takes 2–5 ms), so a part's commands, which go one after
-# another, pile up as they never would at real speed and the test would measure the squeeze.
+# The behaviours run at 1/20 of real time: faster squeezes their Pauses (200 ms → 2 ms at 1/100) toward
+# the robots' own reply times (a Misty HTTP call takes 0.5–1 ms, several when commands come together), so
+# a part's commands, which go one after another, pile up as they never would at real speed and the test
+# would measure the squeeze.
 BEHAVIOUR_SCALE = 0.05
 
 
@@ -114,6 +116,20 @@ def test_an_impossible_start_tolerance_fails_the_comparison(tmp_path: Path) -> N
     assert "ms apart" in done.stdout
 
 
+def test_the_simulators_may_run_each_in_a_process_of_its_own(tmp_path: Path) -> None:
+    script = paper(
+        tmp_path,
+        ("SayText", ["One."]),
+        ("LookInDirection", ["up"]),
+        ("Pause", [200]),
+        ("SayText", ["Two, and more."]),
+    )
+    done = sar_compare(str(script), "--scale", "0.1", "--simulators", "processes")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "misty finished, nao finished" in done.stdout and "consistent" in done.stdout
+    assert "clamped" not in done.stdout
+
+
 def test_bad_input_is_exit_2(tmp_path: Path) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
@@ -163,6 +179,16 @@ def test_substitutions_are_reported_as_documented(behaviours: list[Comparison]) 
             assert not misty.substitute and not misty.skipped
             assert not nao.skipped
             assert bool(nao.substitute) == (a.action.name == "TiltHead")
+
+
+def test_the_robots_get_what_a_real_robot_would_and_nothing_is_clamped(behaviours: list[Comparison]) -> None:
+    """Simulated time runs 20 times faster, but the commands are a robot's: Misty's head and arm moves
+    carry their real Durations (its driver waits them out on the faster clock), none below Misty's 0.1 s
+    minimum, so nothing is clamped."""
+    assert [(c.script.intent, c.clamps) for c in behaviours if c.clamps] == []
+    raw = [r for c in behaviours for a in c.actions for call in a.robots["misty"].calls for r in call.raw]
+    moves = [r for r in raw if r.startswith(("POST head ", "POST arms/set "))]
+    assert moves and all(re.search(r"'Duration': (0\.6|0\.4|0\.8)\b", r) for r in moves), moves[:5]
 
 
 def test_both_robots_start_every_action_of_every_sampled_behaviour_within_50_ms(

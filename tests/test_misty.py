@@ -394,6 +394,21 @@ def test_a_dropped_event_stream_fails_the_speech_and_reconnects() -> None:
     run(body())
 
 
+def test_the_simulator_keeps_the_latest_calls_and_their_sequence_numbers(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(server, "MAX_CALLS", 3)
+
+    async def body() -> None:
+        async with misty() as rig:
+            for value in range(5):
+                await rig.client.set_led(value, 0, 0)
+            assert [(c["seq"], c["body"]["red"]) for c in await rig.calls()] == [(2, 2), (3, 3), (4, 4)]
+            assert [c["seq"] for c in await rig.calls(since=4)] == [4]
+
+    run(body())
+
+
 # ---- nothing out of range ever reaches the robot ---------------------------------------------------------
 def _arg(spec: str) -> st.SearchStrategy[Any]:
     if spec == "text":

@@ -23,8 +23,9 @@ from services.nao_bridge import mapping
 from services.nao_bridge.client import Backoff, NaoCallError, NaoClient, NaoUnavailable
 from services.nao_bridge.driver import NaoDriver, prepare
 from services.nao_bridge.joints import DEGREES, LIMITS, PITCH_AT_MAX_YAW_DEG, head_pitch_range
+from services.nao_bridge.simulator import base
 from services.nao_bridge.simulator.server import SimulatedNao
-from services.nao_bridge.simulator.speech import speech_seconds
+from services.nao_bridge.simulator.speech import CHAR_S, speech_seconds
 from shared import ontology as onto
 from shared.bus import Bus
 from shared.messages import (
@@ -412,6 +413,28 @@ def test_the_simulator_refuses_out_of_range_angles_and_records_it() -> None:
             client.close()
 
 
+def test_the_simulator_keeps_the_latest_calls_with_their_arguments_as_sent(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(base, "MAX_CALLS", 2)
+    recorder = base.Recorder()
+    for k in range(3):
+        recorder.record("ALMotion", "angleInterpolation", (["HeadYaw"], [[k * 0.1]], [[0.6]], True))
+    recorder.record("ALMemory", "insertData", ("sar/key", {"a": [1, 2], "b": ("x",)}))
+    assert [c["args"] for c in recorder.calls()] == [
+        [["HeadYaw"], [[0.2]], [[0.6]], True],
+        ["sar/key", {"a": [1, 2], "b": ["x"]}],
+    ]
+
+
+def test_the_simulated_robots_speak_at_one_rate() -> None:
+    """The simulated Misty and NAO take as long to say one text, so speech queued behind it starts at the
+    same moment on both (what ``sar compare`` measures is the bridges, not two voices' tempos)."""
+    from services.misty_bridge.simulator.server import CHARS_PER_SECOND
+
+    assert speech_seconds(SAY) == pytest.approx(len(SAY) / CHARS_PER_SECOND)
+
+
 def test_the_simulator_takes_its_time_like_naoqi() -> None:
     with SimulatedNao(scale=1.0) as nao:
         session = qi.Session()
@@ -437,7 +460,7 @@ def test_the_simulator_takes_its_time_like_naoqi() -> None:
             done.signal.connect(heard.append)
             start = time.monotonic()
             session.service("ALTextToSpeech").say("Hi \\pau=200\\ there")  # 9 characters and a pause
-            assert time.monotonic() - start == pytest.approx(9 * 0.065 + 0.2, abs=0.05)
+            assert time.monotonic() - start == pytest.approx(9 * CHAR_S + 0.2, abs=0.05)
             deadline = time.monotonic() + 2
             while not heard and time.monotonic() < deadline:
                 time.sleep(0.01)

@@ -7,6 +7,7 @@ from collections.abc import Callable, Coroutine
 from typing import Any
 
 import pytest
+import structlog
 
 from shared.messages import Action, ActionEvent, ActionScript, Cancel, Event, Origin, ScriptEvent
 from shared.robot_limits import LimitError, Limits, Range
@@ -444,6 +445,19 @@ def test_limits_clamp_and_refuse_undeclared_names() -> None:
         limits.clamp("head.yaw", 0)
     with pytest.raises(LimitError):
         limits.clamp("head.pitch", float("nan"))
+
+
+def test_every_clamp_is_counted_and_a_limits_repeats_are_logged_at_its_1st_10th_100th() -> None:
+    limits = Limits({"head.pitch": Range(-40, 26, "deg"), "led": Range(0, 255)})
+    with structlog.testing.capture_logs() as logged:
+        for _ in range(120):
+            limits.clamp("head.pitch", -55)
+        limits.clamp("head.pitch", 3)  # in range: not a clamp
+        limits.clamp("led", 300)
+    assert limits.clamped == {"head.pitch": 120, "led": 1}
+    lines = [(e["limit"], e["times"]) for e in logged if e["event"] == "command clamped"]
+    assert lines == [("head.pitch", 1), ("head.pitch", 10), ("head.pitch", 100), ("led", 1)]
+    assert logged[0]["asked"] == -55 and logged[0]["sent"] == -40 and logged[0]["log_level"] == "warning"
 
 
 def test_the_loop_clock_never_wakes_early() -> None:

@@ -2,10 +2,12 @@
 
 Runs the script (a JSON file in the paper's format, or the behaviour the planner gives for ``--intent``
 and ``--state``; ``--census``: every distinct behaviour of the tangram model, one after another) on both
-robots' simulators through their bridges' drivers and the shared script runner (``sar/compare.py``), and
-reports per action the calls each robot received, its start and completion times, substitutions and
-skips, and the largest start-time difference. Exit 1 if an action is lost or fails on a robot, or two
-robots start an action more than ``--max-diff`` ms apart; 2 for a script that cannot be read or planned.
+robots' simulators (in this process, or with ``--simulators processes`` each in a process of its own, as
+a robot is a machine of its own) through their bridges' drivers and the shared script runner
+(``sar/compare.py``), and reports per action the calls each robot received, its start and completion
+times, substitutions and skips, any command clamped into a robot's limits, and the largest start-time
+difference. Exit 1 if an action is lost or fails on a robot, or two robots start an action more than
+``--max-diff`` ms apart; 2 for a script that cannot be read or planned.
 """
 
 from __future__ import annotations
@@ -22,7 +24,15 @@ import msgspec
 
 from sar.cli import BAD_INPUT, NO_PLAN, OK
 from sar.commands.behave import add_state_arguments, load_planner, parse_state
-from sar.compare import MAX_START_DIFF, Comparison, as_script, census_scripts, compare, simulated_robots
+from sar.compare import (
+    MAX_START_DIFF,
+    Comparison,
+    as_script,
+    census_scripts,
+    compare,
+    simulated_robots,
+    simulator_processes,
+)
 from services.planner.behavior import BehaviorError, NoBehavior
 from shared import logs
 from shared.messages import Action, ActionScript
@@ -50,6 +60,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--max-diff", type=float, default=MAX_START_DIFF * 1000, help="ms two starts may differ (%(default)g)"
     )
+    p.add_argument(
+        "--simulators",
+        choices=("in-process", "processes"),
+        default="in-process",
+        help="run the simulators in this process (%(default)s) or each in a process of its own, as a robot",
+    )
     p.add_argument("--json", action="store_true", help="the full comparison as JSON")
     p.set_defaults(func=run)
 
@@ -67,7 +83,11 @@ def run(args: argparse.Namespace) -> int:
     except (BehaviorError, ValueError, OSError, msgspec.ValidationError, msgspec.DecodeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return BAD_INPUT
-    results = asyncio.run(_compare_all(scripts, args.scale))
+    if args.simulators == "processes":
+        with simulator_processes(args.scale) as urls:
+            results = asyncio.run(_compare_all(scripts, args.scale, urls))
+    else:
+        results = asyncio.run(_compare_all(scripts, args.scale))
     bad = 0
     for c in results:
         problems = c.problems(args.max_diff / 1000)
@@ -92,8 +112,10 @@ def _scripts(args: argparse.Namespace) -> Iterable[ActionScript]:
     return [as_script(paper.intent, paper.description, paper.actionList)]
 
 
-async def _compare_all(scripts: Iterable[ActionScript], scale: float) -> list[Comparison]:
-    async with simulated_robots(scale) as robots:
+async def _compare_all(
+    scripts: Iterable[ActionScript], scale: float, urls: dict[str, str] | None = None
+) -> list[Comparison]:
+    async with simulated_robots(scale, urls=urls) as robots:
         return [await compare(robots, script, scale) for script in scripts]
 
 
@@ -116,6 +138,8 @@ def format_comparison(c: Comparison, problems: list[str]) -> str:
             lines += [f"            {raw}" for call in o.calls for raw in call.raw]
     status = ", ".join(f"{r} {s}" for r, s in c.script_status.items())
     lines.append(f"  script: {status}; max start difference {c.max_start_diff * 1000:.1f} ms")
+    for robot, counts in sorted(c.clamps.items()):
+        lines.append(f"  {robot} clamped into its limits: {_counts(counts)}")
     lines += [f"  PROBLEM: {p}" for p in problems] or ["  consistent"]
     return "\n".join(lines)
 
@@ -130,7 +154,12 @@ def _times(started: float | None, completed: float | None) -> str:
 def summary(results: list[Comparison], bad: int) -> str:
     worst = max((c.max_start_diff for c in results), default=0.0)
     subs: dict[str, dict[str, int]] = {}
+    clamps: dict[str, dict[str, int]] = {}
     for c in results:
+        for robot, found in c.clamps.items():
+            counts = clamps.setdefault(robot, {})
+            for name, n in found.items():
+                counts[name] = counts.get(name, 0) + n
         for a in c.actions:
             for robot, o in a.robots.items():
                 kind = "substituted" if o.substitute else "skipped" if o.skipped else ""
@@ -142,5 +171,11 @@ def summary(results: list[Comparison], bad: int) -> str:
         f"{len(results)} scripts, {bad} inconsistent; max start difference {worst * 1000:.1f} ms"
     ]
     for robot, counts in sorted(subs.items()):
-        parts.append(f"{robot}: " + ", ".join(f"{k} x{n}" for k, n in sorted(counts.items())))
+        parts.append(f"{robot}: {_counts(counts)}")
+    for robot, counts in sorted(clamps.items()):
+        parts.append(f"{robot} clamped into its limits: {_counts(counts)}")
     return "\n".join(parts)
+
+
+def _counts(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k} x{n}" for k, n in sorted(counts.items()))

@@ -9,7 +9,6 @@ a TOML table of ``"head.pitch" = [-30, 20]`` entries (names as in ``client.MISTY
 from __future__ import annotations
 
 import argparse
-import logging
 import os
 import sys
 import tomllib
@@ -99,8 +98,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     logs.configure(SERVICE, config.instance, config.log_level)
-    if config.log_level.lower() != "debug":  # httpx logs every request at info: one line per robot command
-        logging.getLogger("httpx").setLevel(logging.WARNING)
     try:
         with Bus(SERVICE, config) as bus:
             MistyBridge(bus, opts).run()

@@ -1,4 +1,4 @@
-"""An async client of Misty II's REST API (httpx) and WebSocket event stream (aiohttp).
+"""An async client of Misty II's REST API and WebSocket event stream (both aiohttp).
 
 The facts it follows are in ``/work/shared/reference/misty-rest-api.md``. Every numeric argument goes
 through :data:`MISTY_LIMITS` (or the limits given) before it is sent, so nothing out of range reaches the
@@ -6,6 +6,9 @@ robot, whoever calls the client.
 
 - REST: ``POST http://<robot>/api/<path>`` with a JSON body. A reply that is not 2xx, or says
   ``"status": "Failed"``, raises :class:`MistyError` naming the call, the HTTP code and Misty's error.
+- One ``aiohttp`` session for the calls (keep-alive connections): a call costs about a third of a millisecond
+  of CPU, a third of what httpx took, and every command of a script waits for its call's reply before the
+  next on that part of the robot may go (``shared/script_runner.py``), so that is time the robot gains.
 - Unreachable robot: a call that could not be sent (refused, connect timeout) is retried with exponential
   backoff; one that may have reached the robot (a read timeout, a dropped reply) is retried only if
   repeating it is harmless (``idempotent``: motion, display, stop; never speech, which would be said
@@ -27,7 +30,6 @@ from dataclasses import dataclass
 from typing import Any, Final
 
 import aiohttp
-import httpx
 
 from shared import logs
 from shared.robot_limits import Limits, Range
@@ -51,7 +53,9 @@ MISTY_LIMITS: Final = Limits(
     }
 )
 TTS_EVENT: Final = "TextToSpeechComplete"
-NOT_SENT: Final = (httpx.ConnectError, httpx.ConnectTimeout, httpx.PoolTimeout)
+JSON: Final = {"Content-Type": "application/json"}
+# refused, no route, or no connection (or no free one in the pool) within the timeout: never sent
+NOT_SENT: Final = (aiohttp.ClientConnectorError, aiohttp.ConnectionTimeoutError)
 
 
 class MistyError(DriverError):
@@ -90,7 +94,7 @@ class MistyClient:
         self.limits, self.timeout, self.retry, self.event_name = limits, timeout, retry, event_name
         self.subscribed = asyncio.Event()  # the event stream is up and subscribed
         self._utterances: dict[str, asyncio.Future[None]] = {}
-        self._http: httpx.AsyncClient | None = None
+        self._http: aiohttp.ClientSession | None = None
         self._events: asyncio.Task[None] | None = None
         self._closing = False
 
@@ -108,7 +112,11 @@ class MistyClient:
 
     async def start(self) -> None:
         """Open the HTTP client and start keeping the event stream connected (in the background)."""
-        self._http = httpx.AsyncClient(base_url=f"{self.url}/api/", timeout=self.timeout)
+        # connect: to open a connection (or wait for a pooled one); sock_read: for the reply to come
+        timeout = aiohttp.ClientTimeout(
+            total=None, connect=self.timeout, sock_connect=self.timeout, sock_read=self.timeout
+        )
+        self._http = aiohttp.ClientSession(timeout=timeout)
         self._events = asyncio.get_running_loop().create_task(self._keep_events())
 
     async def close(self) -> None:
@@ -118,7 +126,7 @@ class MistyClient:
             await asyncio.gather(self._events, return_exceptions=True)
         self._fail_utterances("the client closed")
         if self._http is not None:
-            await self._http.aclose()
+            await self._http.close()
 
     # ---- REST --------------------------------------------------------------------------------------
     async def call(self, path: str, body: Mapping[str, Any] | None = None, *, idempotent: bool = True) -> Any:
@@ -126,20 +134,22 @@ class MistyClient:
         if self._http is None:
             raise MistyError(f"POST {path}: the client is not started")
         last = ""
+        url, data = f"{self.url}/api/{path}", json.dumps(dict(body or {}))
         for attempt in range(1, self.retry.attempts + 1):
             try:
-                response = await self._http.post(path, json=dict(body or {}))
+                async with self._http.post(url, data=data, headers=JSON) as response:
+                    status, reason, reply = response.status, response.reason or "", await response.read()
             except NOT_SENT as err:
                 last = _transport(err)
-            except httpx.TransportError as err:
+            except aiohttp.ClientError as err:  # a read timeout, a dropped connection, a cut-off reply
                 if not idempotent:  # it may have reached the robot: sending it again could repeat it
                     raise MistyError(
                         f"POST {path}: {_transport(err)} (not retried: it may have run)"
                     ) from None
                 last = _transport(err)
             else:
-                if response.status_code != 503 or attempt == self.retry.attempts:
-                    return _result(path, response)
+                if status != 503 or attempt == self.retry.attempts:
+                    return _result(path, status, reason, reply)
                 last = "HTTP 503 (robot busy or updating)"
             log.warning("misty call failed; retrying", path=path, attempt=attempt, error=last)
             await asyncio.sleep(self.retry.delay(attempt))
@@ -309,19 +319,19 @@ def _field(data: Any, name: str) -> Any:
     return next((value for key, value in data.items() if key.lower() == lower), None)
 
 
-def _result(path: str, response: httpx.Response) -> Any:
+def _result(path: str, status: int, reason: str, reply: bytes) -> Any:
     try:
-        body = response.json()
+        body = json.loads(reply)
     except ValueError:
         body = None
     failed = isinstance(body, dict) and str(_field(body, "status")).lower() == "failed"
-    if response.is_success and not failed:
+    if 200 <= status < 300 and not failed:
         return _field(body, "result")
-    error = _field(body, "error") if isinstance(body, dict) else response.text[:200]
-    raise MistyError(f"POST {path}: HTTP {response.status_code} ({error or response.reason_phrase})")
+    error = _field(body, "error") if isinstance(body, dict) else reply[:200].decode("utf-8", "replace")
+    raise MistyError(f"POST {path}: HTTP {status} ({error or reason})")
 
 
-def _transport(err: httpx.TransportError) -> str:
+def _transport(err: aiohttp.ClientError) -> str:
     return f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
 
 

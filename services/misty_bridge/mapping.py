@@ -25,7 +25,7 @@ the head still moves takes over from it on the robot; each still reports ``compl
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Mapping
+from collections.abc import Awaitable, Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Final
 
@@ -119,13 +119,24 @@ def eyes(emotion: str) -> str:
 
 # ---- the driver --------------------------------------------------------------------------------------
 class MistyDriver:
-    """The script runner's :class:`~shared.script_runner.Driver` for Misty, through ``client``."""
+    """The script runner's :class:`~shared.script_runner.Driver` for Misty, through ``client``.
+
+    ``sleep`` waits out a motion's ``Duration`` (robot time) before it reports ``completed``: the loop's
+    own by default; a simulated Misty running faster than real time (``sar compare``) is given the real
+    Durations, as a robot would be, and a ``sleep`` on its faster clock.
+    """
 
     actions: frozenset[str] = frozenset(METHODS)
     substitutions: Mapping[str, Substitution] = {}
 
-    def __init__(self, client: MistyClient, timing: Timing | None = None) -> None:
-        self.client, self.timing = client, timing or Timing()
+    def __init__(
+        self,
+        client: MistyClient,
+        timing: Timing | None = None,
+        *,
+        sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
+    ) -> None:
+        self.client, self.timing, self.sleep = client, timing or Timing(), sleep
         self.head, self.arms = HeadPose(), ArmsPose()
 
     @property
@@ -145,7 +156,7 @@ class MistyDriver:
         pose = point(self.arms, direction, arm)
         seconds = await self.client.move_arms(left=pose.left, right=pose.right, duration=self.timing.point)
         self.arms = pose
-        return asyncio.sleep(seconds)
+        return self.sleep(seconds)
 
     async def set_eyes(self, emotion: str) -> Done:
         await self.client.display_image(eyes(emotion))
@@ -160,4 +171,4 @@ class MistyDriver:
     async def _move_head(self, pose: HeadPose, seconds: float) -> Done:
         sent = await self.client.move_head(pitch=pose.pitch, roll=pose.roll, yaw=pose.yaw, duration=seconds)
         self.head = pose
-        return asyncio.sleep(sent or seconds)  # no completion event: the move takes its Duration
+        return self.sleep(sent or seconds)  # no completion event: the move takes its Duration

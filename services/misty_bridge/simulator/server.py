@@ -12,7 +12,9 @@ sends ``TextToSpeechComplete`` events (``UtteranceId``, ``Error``, ``Interrupted
 unless ``Flush`` is true; ``tts/stop`` interrupts it and everything queued.
 
 For tests and the console, under ``/sim/``:
-- ``GET /sim/calls[?since=N]`` every call (seq, t, method, path, body, status, error); ``DELETE`` clears.
+- ``GET /sim/calls[?since=N]`` the calls (seq, t, method, path, body, status, error) from ``seq`` N on;
+  ``DELETE`` clears. The simulator keeps the last :data:`MAX_CALLS` (``seq`` keeps counting), so one
+  that serves for hours keeps its memory, and the collector's full passes, bounded.
 - ``GET /sim/state`` the pose (head, arms), eye image, LED, blinking, what is being said.
 - ``POST /sim/faults`` ``{"path": "head", "status": 500, "delay": 0.0, "times": 1}``: the next ``times``
   calls to ``path`` (``*``: any) wait ``delay`` s, then fail with ``status`` (0: answer normally);
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import json
 import math
 import re
@@ -34,6 +37,7 @@ from typing import Any, Final
 from aiohttp import WSMsgType, web
 
 CHARS_PER_SECOND: Final = 15.0
+MAX_CALLS: Final = 10_000  # calls kept for /sim/calls: the most recent
 COMMAND_VERSION: Final = "sim-1"
 HEAD: Final = {"pitch": (-40.0, 26.0), "roll": (-40.0, 40.0), "yaw": (-81.0, 81.0)}
 ARM: Final = (-29.0, 90.0)
@@ -160,7 +164,7 @@ class Args:
 
 
 # ---- what the simulated robot is doing --------------------------------------------------------------
-@dataclass
+@dataclass(slots=True)
 class Call:
     seq: int
     t: float
@@ -244,7 +248,8 @@ class MistySim:
     def __init__(self, *, speed: float = 1.0, chars_per_second: float = CHARS_PER_SECOND) -> None:
         self.speed, self.chars_per_second = speed, chars_per_second
         self.state = State()
-        self.calls: list[Call] = []
+        self.calls: deque[Call] = deque(maxlen=MAX_CALLS)
+        self._seq = itertools.count()
         self.faults: list[Fault] = []
         self.speech = Speech(self)
         self.sockets: set[_Socket] = set()
@@ -273,7 +278,7 @@ class MistySim:
     # ---- REST ------------------------------------------------------------------------------------
     async def _api(self, request: web.Request) -> web.Response:
         path = request.match_info["path"].strip("/").lower()
-        call = Call(len(self.calls), self.now(), request.method, path, None)
+        call = Call(next(self._seq), self.now(), request.method, path, None)
         self.calls.append(call)
         try:
             call.body = await _body(request)
@@ -350,7 +355,7 @@ class MistySim:
     # ---- /sim ------------------------------------------------------------------------------------
     async def _get_calls(self, request: web.Request) -> web.Response:
         since = int(request.query.get("since", "0"))
-        return web.json_response([asdict(c) for c in self.calls[since:]])
+        return web.json_response([asdict(c) for c in self.calls if c.seq >= since])
 
     async def _clear_calls(self, _: web.Request) -> web.Response:
         self.calls.clear()

@@ -7,6 +7,7 @@ or SIGTERM. ``--scale`` multiplies every simulated duration (0.2: five times fas
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 
 from services.nao_bridge.simulator.server import SimulatedNao
@@ -33,6 +34,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: cannot listen on {args.host}:{args.port}: {err}", file=sys.stderr)
             return 1
         with nao:
+            # What is loaded by now lives as long as the simulator: out of the collector's full passes,
+            # which would stop it (and its answers) for 10-30 ms at a time (measured under `sar compare`).
+            gc.collect()
+            gc.freeze()
             print(f"listening on {nao.url}", flush=True)
             logs.get_logger("nao_sim").info("serving", url=nao.url, scale=args.scale)
             stop.wait()

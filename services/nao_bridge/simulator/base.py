@@ -13,27 +13,35 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import Any, Final, TypeVar
 
 import qi
 
 from services.nao_bridge.simulator.scheduler import Scheduler
 
 T = TypeVar("T")
+MAX_CALLS: Final = 10_000  # calls kept for SARSimulator.calls(): the most recent
+_MAP: Final = "\x00map"  # marks a map among the frozen arguments (no NAOqi argument is this string)
 
 
 class Recorder:
-    """Every call the simulated NAO received, in order: service, method, args, when, and its error."""
+    """The calls the simulated NAO received, in order: service, method, args, when, and its error.
+
+    It keeps the last :data:`MAX_CALLS`, so a simulator that serves for hours keeps its memory bounded;
+    the arguments are kept as tuples, which the garbage collector stops tracking, so the record does
+    not lengthen its full passes (a pause of the whole process) either.
+    """
 
     def __init__(self) -> None:
-        self._calls: list[dict[str, Any]] = []
+        self._calls: deque[dict[str, Any]] = deque(maxlen=MAX_CALLS)
         self._lock = threading.Lock()
         self._start = time.monotonic()
 
     def record(self, service: str, method: str, args: tuple[Any, ...]) -> dict[str, Any]:
-        entry = {"service": service, "method": method, "args": [_plain(a) for a in args], "error": ""}
+        entry = {"service": service, "method": method, "args": _frozen(args), "error": ""}
         entry["t"] = time.monotonic() - self._start
         with self._lock:
             self._calls.append(entry)
@@ -41,7 +49,7 @@ class Recorder:
 
     def calls(self) -> list[dict[str, Any]]:
         with self._lock:
-            return [dict(c) for c in self._calls]
+            return [c | {"args": _plain(c["args"])} for c in self._calls]
 
     def clear(self) -> None:
         with self._lock:
@@ -100,9 +108,19 @@ def numbers(value: object, what: str) -> list[float]:
     return [number(v, what) for v in items]
 
 
-def _plain(value: Any) -> Any:
+def _frozen(value: Any) -> Any:
+    """``value`` with its lists as tuples and its maps as tuples of pairs (see :class:`Recorder`)."""
     if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
+        return tuple(_frozen(v) for v in value)
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return (_MAP, tuple((str(k), _frozen(v)) for k, v in value.items()))
+    return value
+
+
+def _plain(value: Any) -> Any:
+    """What :func:`_frozen` made of a call's arguments, back as lists and dicts."""
+    if isinstance(value, tuple):
+        if len(value) == 2 and value[0] is _MAP:
+            return {k: _plain(v) for k, v in value[1]}
+        return [_plain(v) for v in value]
     return value

@@ -1,10 +1,14 @@
 """Simulated ``ALTextToSpeech``: ``say`` returns when the text has been spoken, and says queue.
 
-How long speech takes: :data:`CHAR_S` a character of the text without its tags (about 150 words a minute),
-divided by ``speed``/100 (``setParameter("speed", 50..400)``), plus each ``\\pau=ms\\`` pause, all times
-the simulator's scale. A ``say`` that arrives while the robot speaks waits its turn. ``stopAll`` ends the
-current speech and empties the queue: every pending ``say`` returns (as on NAO, without an error). Cancelling
-a ``say`` future does not stop speech (the reference says so of NAO): only ``stopAll`` does.
+How long speech takes: :data:`CHAR_S` a character of the text without its tags (15 characters a second,
+about 150 words a minute), divided by ``speed``/100 (``setParameter("speed", 50..400)``), plus each
+``\\pau=ms\\`` pause, all times the simulator's scale. That is the simulated Misty's rate too, so speech
+queued behind speech starts at the same moment on both simulated robots and ``sar compare`` measures the
+bridges rather than two voices' tempos (at 0.065 s a character, a sentence queued behind a typical one
+started 83 ms before Misty's). A ``say`` that arrives while the robot speaks waits its turn. ``stopAll``
+ends the current speech and empties the queue: every pending ``say`` returns (as on NAO, without an
+error). Cancelling a ``say`` future does not stop speech (the reference says so of NAO): only ``stopAll``
+does.
 
 Events raised in ALMemory: ``ALTextToSpeech/TextStarted`` (True), ``ALTextToSpeech/TextDone`` (True),
 ``ALTextToSpeech/TextInterrupted`` (True) and ``ALTextToSpeech/Status`` (``[id, "enqueued"|"started"|
@@ -24,7 +28,7 @@ from services.nao_bridge.simulator.base import Sim, number, serve, text
 from services.nao_bridge.simulator.memory import Store
 
 NAME = "ALTextToSpeech"
-CHAR_S: Final = 0.065
+CHAR_S: Final = 1 / 15  # = 1 / services.misty_bridge.simulator.server.CHARS_PER_SECOND
 LANGUAGES: Final = ("English", "French", "German", "Japanese")
 PARAMETERS: Final = {
     "speed": (50.0, 400.0, 100.0),
