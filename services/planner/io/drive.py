@@ -14,11 +14,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from lark import Lark, Token
+from lark import Lark
 from lark.parse_tree_builder import ExpandSingleChild
 from lark.parsers.lalr_analysis import Shift
 
-from services.planner.io.lexer import HddlLexer
+from services.planner.io.lexer import HddlLexer, token_at
 
 
 class Unparsed(Exception):
@@ -72,18 +72,8 @@ class Driver:
                 if pos >= end:
                     break
                 raise Unparsed
-            kind = m.lastgroup
-            start = m.start(kind)
-            breaks = text.count("\n", pos, start)
-            if breaks:
-                line += breaks
-                line_start = text.rindex("\n", pos, start) + 1
-            token = Token(kind, m.group(kind), start, line, start - line_start + 1)
-            pos = m.end()
-            inner = text.count("\n", start, pos)
-            if inner:
-                line += inner
-                line_start = text.rindex("\n", start, pos) + 1
+            token, pos, line, line_start = token_at(m, text, pos, line, line_start)
+            kind = token.type
             while True:  # reduce as far as the token allows, then shift it
                 found = actions[state].get(kind)
                 if found is None:

@@ -19,6 +19,26 @@ from lark.lexer import Lexer, LexerState, Token
 _SKIP = r"(?:[ \t\r\n\f\v]+|;[^\n]*)*"
 
 
+def token_at(
+    m: re.Match[str], text: str, pos: int, line: int, line_start: int
+) -> tuple[Token, int, int, int]:
+    """The token a state's pattern matched from ``pos`` (blanks skipped), then the offset after it and
+    the line and line start there (lines are counted with ``str.count``, not character by character)."""
+    kind = m.lastgroup
+    start = m.start(kind)
+    breaks = text.count("\n", pos, start)
+    if breaks:
+        line += breaks
+        line_start = text.rindex("\n", pos, start) + 1
+    token = Token(kind, m.group(kind), start, line, start - line_start + 1)
+    end = m.end()
+    inner = text.count("\n", start, end)
+    if inner:
+        line += inner
+        line_start = text.rindex("\n", start, end) + 1
+    return token, end, line, line_start
+
+
 class HddlLexer(Lexer):
     __future_interface__ = 2  # lark passes the lexer state and the parser state
 
@@ -67,18 +87,7 @@ class HddlLexer(Lexer):
                     allowed={t for t in parser_state.parse_conf.states[state] if t in self.names},
                     state=parser_state,
                 )
-            kind = m.lastgroup
-            start = m.start(kind)
-            breaks = text.count("\n", pos, start)
-            if breaks:
-                line += breaks
-                line_start = text.rindex("\n", pos, start) + 1
-            token = Token(kind, m.group(kind), start, line, start - line_start + 1)
-            pos = m.end()
-            inner = text.count("\n", start, pos)
-            if inner:
-                line += inner
-                line_start = text.rindex("\n", start, pos) + 1
+            token, pos, line, line_start = token_at(m, text, pos, line, line_start)
             yield token
 
     def skip_blank(self, text: str, pos: int, line: int, line_start: int) -> tuple[int, int, int]:
