@@ -431,7 +431,7 @@ def write(args: argparse.Namespace, text: str, runs: dict[str, Any]) -> None:
         for kind, found in runs.items()
     }
     body = {"scale": args.scale, "workers": args.workers, "simulators": args.simulators, **slim}
-    out.with_suffix(".json").write_text(json.dumps(body, indent=1, ensure_ascii=False) + "\n")
+    out.with_suffix(".json").write_text(json.dumps(body, separators=(",", ":"), ensure_ascii=False) + "\n")
 
 
 def main() -> int:
