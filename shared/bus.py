@@ -30,6 +30,11 @@ How it treats Zenoh (see ``docs/zenoh.md``):
 - Queries gather every reply (no consolidation), each decoded, or an :class:`~shared.messages.Error` in its place.
 - ``subscribe_raw`` / ``publish_raw`` carry payload and attachment bytes untouched, for the recorder,
   ``sar trace`` and ``sar replay``, which must see and put back malformed payloads too.
+- Intents, scripts, cancels, outcomes and events (:data:`REPLAYED`) go out through Zenoh's advanced publishers (zenoh-ext:
+  a cache of the last ``REPLAY_SAMPLES`` per key, heartbeats, publisher detection); a subscription with
+  ``replay=True`` is an advanced subscriber, which asks the caches for what was sent in the last
+  ``REPLAY_WINDOW`` seconds when it (or a publisher) appears, and recovers what it missed while cut off
+  (``shared/delivery.py``; ``docs/architecture.md``, "Restarts"). Other subscribers see the same samples.
 """
 
 from __future__ import annotations
@@ -53,9 +58,11 @@ from typing import TYPE_CHECKING, Any, Final, TypeVar
 
 import msgspec
 import zenoh
+from zenoh import ext as zenoh_ext
 
 from shared import input_limits, logs
 from shared.config import BusConfig, first_line, router_config
+from shared.delivery import HEARTBEAT, REPLAY_SAMPLES, REPLAY_WINDOW
 from shared.input_limits import MAX_KEYS_REMEMBERED
 from shared.keys import ANY, KeyExprError, Keys
 from shared.messages import (
@@ -86,6 +93,10 @@ JSON: Final = zenoh.Encoding.APPLICATION_JSON
 # Block rather than drop: scripts, events and cancels must not vanish silently. Express skips batching,
 # which would add up to a millisecond to every message.
 _PUT_OPTIONS: Final = {"encoding": JSON, "congestion_control": zenoh.CongestionControl.BLOCK, "express": True}
+REPLAYED: Final = frozenset({"intent", "script", "cancel", "outcome", "event"})
+"""The kinds of key (``shared/keys.py``) published for replay: what a planner or bridge must not miss, and
+the answers a sender is owed (an outcome, a script's events), which a service cut off and back again
+may have put out while its session was gone."""
 _TRACEPARENT = re.compile(r"^00-(?!0{32})([0-9a-f]{32})-(?!0{16})[0-9a-f]{16}-([0-9a-f]{2})$")
 
 
@@ -299,12 +310,14 @@ class Bus:
         self.origin = Origin(service=service, instance=self.config.instance)
         self.queue_size = queue_size
         self._source = str(self.origin)
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._publishers: dict[str, zenoh.Publisher | zenoh_ext.AdvancedPublisher] = {}
         self._subscriptions: list[Subscription] = []
         self._token: zenoh.LivelinessToken | None = None
         self._lock = threading.Lock()
+        conf = self.config.to_zenoh()
+        conf.insert_json5("timestamping/enabled", "true")  # replay by age needs each sample's time
         try:
-            self._session = zenoh.open(self.config.to_zenoh())
+            self._session = zenoh.open(conf)
         except zenoh.ZError as err:
             raise BusError(f"cannot open the bus ({_where(self.config)}): {first_line(err)}") from None
 
@@ -333,7 +346,7 @@ class Bus:
         except zenoh.ZError as err:
             raise BusError(f"cannot publish on {key!r}: {err}") from None
 
-    def _publisher(self, key: str) -> zenoh.Publisher | None:
+    def _publisher(self, key: str) -> zenoh.Publisher | zenoh_ext.AdvancedPublisher | None:
         """The declared publisher of ``key``, for the first :data:`MAX_KEYS_REMEMBERED` keys; None past
         them (a put from the session, as fast for one message): a bus told of ever new keys (a robot name
         per intent, say) must not grow without bound, and Zenoh keeps memory for each publisher ever
@@ -345,9 +358,31 @@ class Bus:
         with self._lock:
             publisher = self._publishers.get(key)
             if publisher is None and len(self._publishers) < MAX_KEYS_REMEMBERED:
-                publisher = self._declare(key, lambda: self._session.declare_publisher(key, **_PUT_OPTIONS))
+                publisher = self._declare(key, lambda: self._declare_publisher(key))
                 self._publishers[key] = publisher
         return publisher
+
+    def _declare_publisher(self, key: str) -> zenoh.Publisher | zenoh_ext.AdvancedPublisher:
+        """A plain publisher, or for a :data:`REPLAYED` key an advanced one that keeps its last samples."""
+        if not self._replayed(key):
+            return self._session.declare_publisher(key, **_PUT_OPTIONS)
+        return zenoh_ext.declare_advanced_publisher(
+            self._session,
+            key,
+            **_PUT_OPTIONS,
+            cache=zenoh_ext.CacheConfig(
+                max_samples=REPLAY_SAMPLES,
+                replies_config=zenoh_ext.RepliesConfig(congestion_control=zenoh.CongestionControl.BLOCK),
+            ),
+            sample_miss_detection=zenoh_ext.MissDetectionConfig(heartbeat=HEARTBEAT),
+            publisher_detection=True,
+        )
+
+    def _replayed(self, key: str) -> bool:
+        try:
+            return self.keys.parse(key).kind in REPLAYED
+        except KeyExprError:
+            return False
 
     def _attachment(self, msg: msgspec.Struct | None) -> bytes:
         msg_id = msg.id if isinstance(msg, Message) else ""
@@ -364,13 +399,16 @@ class Bus:
         on_shed: Callable[[T, Received], object] | None = None,
         never_shed: bool = False,
         queue_size: int | None = None,
+        replay: bool = False,
     ) -> Subscription:
         """Call ``on_message(msg, received)`` for each ``message_type`` put on ``key`` (wildcards allowed).
 
         A payload that is not a valid ``message_type`` goes to ``on_error`` (default: a warning in the log).
         When the queue (``queue_size``, default the bus's) is full: ``on_shed(msg, received)`` answers the
         message instead, on a worker of its own; or with ``never_shed`` the sender is held back; else the
-        message is dropped and counted (see the module docstring).
+        message is dropped and counted (see the module docstring). With ``replay``, what the publishers of
+        ``key`` sent in the last ``REPLAY_WINDOW`` s comes first, and samples missed while cut off are
+        recovered (a :data:`REPLAYED` key; see the module docstring).
         """
         if on_shed is not None and never_shed:
             raise ValueError("a subscription either sheds (on_shed) or never sheds, not both")
@@ -395,14 +433,28 @@ class Bus:
         overflow = None
         if on_shed is not None:
             overflow = _Worker(f"{key} (shed)", decoded(on_shed), 0, block=True, budget=SHED_QUEUE_BYTES)
-        return self._subscription(
-            key,
-            decoded(on_message),
-            lambda offer: self._session.declare_subscriber(key, offer),
-            size=queue_size,
-            overflow=overflow,
-            block=never_shed,
+        declare = (
+            self._replaying(key) if replay else lambda offer: self._session.declare_subscriber(key, offer)
         )
+        return self._subscription(
+            key, decoded(on_message), declare, size=queue_size, overflow=overflow, block=never_shed
+        )
+
+    def _replaying(self, key: str) -> Callable[[Callable[[Any], None]], Any]:
+        """How to declare an advanced subscriber of ``key``: history on arrival, recovery of misses."""
+
+        def declare(offer: Callable[[Any], None]) -> _Replaying:
+            sub = zenoh_ext.declare_advanced_subscriber(
+                self._session,
+                key,
+                offer,
+                history=zenoh_ext.HistoryConfig(detect_late_publishers=True, max_age=REPLAY_WINDOW),
+                recovery=zenoh_ext.RecoveryConfig(heartbeat=True),
+                subscriber_detection=True,
+            )
+            return _Replaying(sub, sub.sample_miss_listener(lambda miss: _missed(key, miss)))
+
+        return declare
 
     def subscribe_raw(self, key: str, on_sample: Callable[[RawSample, Received], object]) -> Subscription:
         """Call ``on_sample(sample, received)`` with the bytes of whatever is put on ``key``, undecoded,
@@ -607,6 +659,22 @@ class Bus:
             publisher.undeclare()
         if not self._session.is_closed():
             self._session.close()
+
+
+class _Replaying:
+    """An advanced subscriber and its miss listener, undeclared together."""
+
+    def __init__(self, subscriber: Any, listener: Any) -> None:
+        self._subscriber, self._listener = subscriber, listener
+
+    def undeclare(self) -> None:
+        self._listener.undeclare()
+        self._subscriber.undeclare()
+
+
+def _missed(key: str, miss: Any) -> None:
+    # On Zenoh's thread: a log line only (what a publisher's cache still held was asked for again).
+    log.warning("samples missed", key=key, missed=miss.nb, source=str(miss.source))
 
 
 def _weight(item: Any) -> int:

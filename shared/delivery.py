@@ -5,11 +5,24 @@ The contract itself is written in ``docs/architecture.md`` ("Delivery"): every i
 final :class:`~shared.messages.Outcome`; every script that reaches a bridge gets exactly one final
 :class:`~shared.messages.ScriptEvent`; what a full queue sheds is answered with its id; cancels are never
 shed.
+
+Across restarts (``docs/architecture.md``, "Restarts"): intents and scripts go out through Zenoh's advanced
+publishers, which keep the last :data:`REPLAY_SAMPLES` of each key; a planner or bridge that comes back
+asks them for what was sent in the last :data:`REPLAY_WINDOW` seconds, and one that was cut off (stopped,
+its session lost) recovers the samples it missed. What it took before it went is in its
+:class:`IdJournal`, so a replayed intent or script is not planned or run a second time.
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
+import threading
+import time
 from collections import deque
+from collections.abc import Iterator
+from contextlib import suppress
+from pathlib import Path
 from typing import Final
 
 INTENT_QUEUE: Final = 256
@@ -30,6 +43,21 @@ FINAL_SCRIPT_EVENTS: Final = frozenset(
     {"finished", "failed", "cancelled", "preempted", "interrupted", "refused"}
 )
 """The script events after which nothing more is said of a script on that robot."""
+
+
+REPLAY_WINDOW: Final = 15.0
+"""Seconds of intents (to a planner) and scripts (to a bridge) that a service starting again is sent: what
+was sent while it was away, if it came back within this. ``sar up`` restarts a killed service within about
+3 s (a 0.5 s backoff and its start); a stop longer than Zenoh's lease (10 s) loses the session, which the
+service recovers from once it runs again. Older than this, a script would come too late for its moment."""
+
+REPLAY_SAMPLES: Final = 1024
+"""Samples an advanced publisher keeps of each key for replay: 15 s of intents at 50 a second, 1,024
+scripts for one robot (far more than a robot runs in :data:`REPLAY_WINDOW`)."""
+
+HEARTBEAT: Final = 1.0
+"""Seconds between an advanced publisher's heartbeats (its last sequence number), by which a subscriber
+finds it missed the last samples sent, and asks for them."""
 
 
 class RecentIds:
@@ -58,3 +86,107 @@ class RecentIds:
 
     def __len__(self) -> int:
         return len(self._ids)
+
+
+class IdJournal:
+    """The ids a service took, in a file that outlives the process: the next process of the same service
+    (a restart) reads them back, so what is replayed to it is not taken twice.
+
+    :meth:`take` says whether an id is new in this process (a :class:`RecentIds` of ``capacity``) and writes
+    it down; :attr:`earlier` holds the ids the earlier processes took. :meth:`mark` writes a later word
+    about an id (a bridge's ``final``), read back by :meth:`unfinished`. One write per line, no fsync: a
+    killed process loses nothing the kernel was given; a machine that loses power may lose the last lines.
+    """
+
+    def __init__(self, path: Path, capacity: int = IDS_REMEMBERED) -> None:
+        self.path = path
+        self.capacity = capacity
+        self._recent = RecentIds(capacity)
+        lines = _tail_lines(path, capacity)
+        self._last: dict[str, tuple[str, float, str]] = {}  # id -> (its last word, when, its detail)
+        for word, when, id_, detail in lines:
+            self._last[id_] = (word, when, detail)
+        self.earlier: frozenset[str] = frozenset(self._last)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if len(lines) >= capacity:  # keep the file to what is read back: rewrite it with the last lines
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text("".join(_line(*line) for line in lines))
+            tmp.replace(path)
+        self._file = open(path, "a", encoding="utf-8")  # noqa: SIM115 - closed in close()
+        if path.stat().st_size and not path.read_bytes().endswith(b"\n"):
+            self._file.write("\n")  # a line cut short by a kill: the next one starts on a line of its own
+        self._written = len(lines)
+        self._lock = threading.Lock()  # one line at a time, from whichever worker writes it
+
+    def take(self, id_: str, detail: str = "") -> bool:
+        """Remember ``id_`` as taken now; False if this process took it already (a duplicate)."""
+        if not self._recent.add(id_):
+            return False
+        self._write("taken", id_, detail)
+        return True
+
+    def mark(self, word: str, id_: str) -> None:
+        """Write ``word`` about ``id_`` (a bridge's ``final``: nothing more is owed on it; a planner's
+        ``overloaded``: answered, but not taken, so it may come again in this process)."""
+        self._write(word, id_, "")
+
+    def unfinished(self, since: float) -> Iterator[tuple[str, str]]:
+        """(id, detail) of each id an earlier process took at or after ``since`` (epoch seconds) and never
+        marked: what it was doing when it went."""
+        for id_, (word, when, detail) in self._last.items():
+            if word == "taken" and when >= since:
+                yield id_, detail
+
+    def close(self) -> None:
+        with suppress(OSError):
+            self._file.close()
+
+    def _write(self, word: str, id_: str, detail: str) -> None:
+        with self._lock:
+            if self._file.closed:  # a late answer from a worker of a bridge closing down
+                return
+            self._file.write(_line(word, time.time(), id_, detail))
+            self._file.flush()  # into the kernel at once: a kill -9 right after loses nothing
+            self._written += 1
+            if self._written >= 2 * self.capacity:
+                self._compact()
+
+    def _compact(self) -> None:
+        self._file.close()
+        lines = _tail_lines(self.path, self.capacity)
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text("".join(_line(*line) for line in lines))
+        tmp.replace(self.path)
+        self._file = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - closed in close()
+        self._written = len(lines)
+
+
+def journal_path(namespace: str, service: str, instance: str) -> Path:
+    """Where service ``service``'s instance ``instance`` of namespace ``namespace`` keeps its journal: the
+    same for every process of it on this machine (``sar up`` restarts one with its instance name), under
+    ``$SAR_STATE_DIR`` if set, else the temporary folder."""
+    root = os.environ.get("SAR_STATE_DIR") or Path(tempfile.gettempdir()) / f"sar-{os.getuid()}"
+    return Path(root) / namespace / f"{service}-{instance}.journal"
+
+
+def _line(word: str, when: float, id_: str, detail: str) -> str:
+    return f"{word} {when:.3f} {id_} {detail}\n"
+
+
+def _tail_lines(path: Path, count: int) -> list[tuple[str, float, str, str]]:
+    """The last ``count`` well-formed lines of a journal (a half-written last line is left out)."""
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except FileNotFoundError:
+        return []
+    lines = []
+    for raw in text.splitlines()[-2 * count :]:  # the last ``count`` good ones are among these
+        parts = raw.split(" ", 3)
+        if len(parts) != 4:
+            continue
+        word, when, id_, detail = parts
+        try:
+            lines.append((word, float(when), id_, detail))
+        except ValueError:
+            continue
+    return lines[-count:]

@@ -12,6 +12,14 @@ On the bus (keys from ``shared/keys.py``):
 - ``robot/<robot>/capabilities`` (queryable) → Capabilities (with the robot's substitutes).
 - ``error/<service>`` ← an ``Error`` (``malformed``) for a script or cancel that does not decode.
 
+Across restarts (``docs/architecture.md``, "Restarts"): scripts and cancels come through advanced
+subscribers, so a bridge started again is sent what was published for its robot in the last
+``REPLAY_WINDOW`` seconds, and one cut off recovers what it missed. Its journal (``shared/delivery.py``)
+holds every script it accepted and every one it answered: a replayed script it accepted before is not run
+again, and each script an earlier process accepted but never answered (it was killed) is answered
+``failed`` ("bridge restarted") when the bridge starts. A script whose Cancel came first (a cancel of
+its id, or a cancel of everything sent after it) is answered ``cancelled`` and never run.
+
 Over HTTP (as the original system took scripts), when given an address (``--http HOST:PORT``):
 - ``POST /script``: an ActionScript's JSON, or the paper's bare ``{intent, description, actionList}``
   (optionally ``priority``), which gets fresh ids (read by ``shared/paper_script.py``, the rules are
@@ -48,6 +56,7 @@ from aiohttp import web
 
 from shared import http_guard, logs
 from shared.bus import Bus, Received
+from shared.delivery import FINAL_SCRIPT_EVENTS, IdJournal, RecentIds, journal_path
 from shared.input_limits import MAX_PAYLOAD_BYTES
 from shared.keys import check_name
 from shared.messages import (
@@ -66,6 +75,10 @@ from shared.paper_script import is_message, read_script
 from shared.robots import RobotEntry
 from shared.script_runner import Driver, ScriptRunner
 
+RESTARTED: Final = (
+    "bridge restarted: the bridge stopped while this script was accepted or running; "
+    "what it did on the robot is not known"
+)
 START_TIMEOUT: Final = 10.0
 CLOSE_TIMEOUT: Final = 5.0
 LOOPBACK: Final = "127.0.0.1"
@@ -192,6 +205,11 @@ class RobotBridge:
         self.runner: ScriptRunner | None = None
         self._running: asyncio.Task[None] | None = None
         self._http: web.AppRunner | None = None
+        # Scripts accepted and answered, kept in a file for the next process of this bridge (see above).
+        self.journal = IdJournal(journal_path(bus.keys.namespace, service, bus.origin.instance))
+        self._cancelled: dict[str, str] = {}  # script id -> the Cancel's id, of the last RecentIds' size
+        self._cancel_order = RecentIds()
+        self._cancel_all: Cancel | None = None  # the latest cancel of everything
 
     # ---- lifecycle ---------------------------------------------------------------------------------
     def run(self) -> None:
@@ -207,16 +225,24 @@ class RobotBridge:
         self._thread.start()
         asyncio.run_coroutine_threadsafe(self._start(), self.loop).result(START_TIMEOUT)
         keys, robot = self.bus.keys, self.robot
+        self._answer_unfinished()
+        # A cancel may be what stops a robot next to a child: never shed, the sender waits instead. Its
+        # subscription first, so that what is replayed of cancels tends to come before the scripts.
+        self.bus.subscribe(
+            keys.cancel(robot),
+            Cancel,
+            self._on_cancel,
+            on_error=self._on_malformed,
+            never_shed=True,
+            replay=True,
+        )
         self.bus.subscribe(
             keys.script(robot),
             ActionScript,
             self._on_script,
             on_error=self._on_malformed,
             on_shed=self._on_shed_script,
-        )
-        # A cancel may be what stops a robot next to a child: never shed, the sender waits instead.
-        self.bus.subscribe(
-            keys.cancel(robot), Cancel, self._on_cancel, on_error=self._on_malformed, never_shed=True
+            replay=True,
         )
         self.bus.queryable(keys.capabilities(robot), None, lambda *_: self.capabilities())
         # What is loaded by now lives as long as the bridge: out of the collector's full passes, which
@@ -235,6 +261,7 @@ class RobotBridge:
             log.error("the bridge did not stop in time", robot=self.robot)
         self.loop.call_soon_threadsafe(self.loop.stop)
         self._thread.join(CLOSE_TIMEOUT)
+        self.journal.close()
         if not self._thread.is_alive():
             self.loop.close()  # and with it the executor thread a connection may have closed in
 
@@ -277,13 +304,58 @@ class RobotBridge:
 
     # ---- the bus -----------------------------------------------------------------------------------
     def _on_script(self, script: ActionScript, _: Received) -> None:
+        if script.id in self.journal.earlier:  # taken before this bridge started: replayed to it
+            log.info("script taken before a restart: not run again", script_id=script.id)
+            return
+        cancel = self._cancel_of(script)
+        if cancel is not None:  # its cancel came first (a replay brings them in no set order)
+            log.info("script cancelled before it came", script_id=script.id, by=cancel)
+            self._emit(self._event(script, "cancelled", by=cancel))
+            return
         if script.robot != self.robot:
             log.warning("script names another robot; running it anyway", robot=script.robot)
         log.info("script", intent=script.intent, script_id=script.id, actions=len(script.actionList))
         self._hand_over(self._started.submit, script)
 
+    def _cancel_of(self, script: ActionScript) -> str | None:
+        """The id of a Cancel already seen that stops ``script`` before it runs, if any."""
+        by = self._cancelled.get(script.id)
+        if by is not None:
+            return by
+        every = self._cancel_all
+        if every is not None and script.time < every.time:
+            return every.id
+        return None
+
+    def _answer_unfinished(self) -> None:
+        """Answer each script an earlier process of this bridge accepted and never answered: it was killed
+        (or its machine stopped) with the script accepted or running."""
+        for script_id, intent_id in self.journal.unfinished(since=0.0):
+            log.warning("script cut off by a restart", script_id=script_id)
+            event = ScriptEvent(
+                origin=self.bus.origin,
+                intent_id=intent_id,
+                script_id=script_id,
+                robot=self.robot,
+                status="failed",
+                error=RESTARTED,
+            )
+            self._emit(event)
+
+    def _event(self, script: ActionScript, status: str, **fields: str) -> ScriptEvent:
+        return ScriptEvent(
+            origin=self.bus.origin,
+            intent_id=script.intent_id,
+            script_id=script.id,
+            robot=self.robot,
+            status=status,  # type: ignore[arg-type]
+            **fields,
+        )
+
     def _on_shed_script(self, script: ActionScript, _: Received) -> None:
         """A script that found the bridge's bus queue full: never accepted, answered ``failed`` at once."""
+        if script.id in self.journal.earlier:
+            return
         log.warning("script shed: the bridge is overloaded", script_id=script.id)
         event = ScriptEvent(
             origin=self.bus.origin,
@@ -297,6 +369,13 @@ class RobotBridge:
 
     def _on_cancel(self, cancel: Cancel, _: Received) -> None:
         log.info("cancel", script_id=cancel.script_id, reason=cancel.reason)
+        if cancel.script_id is None:
+            if self._cancel_all is None or cancel.time > self._cancel_all.time:
+                self._cancel_all = cancel
+        elif self._cancel_order.add(cancel.script_id):
+            self._cancelled[cancel.script_id] = cancel.id
+            if len(self._cancelled) > 2 * self._cancel_order.capacity:  # forget what RecentIds forgot
+                self._cancelled = {k: v for k, v in self._cancelled.items() if k in self._cancel_order}
         self._hand_over(self._started.cancel, cancel)
 
     @property
@@ -314,6 +393,11 @@ class RobotBridge:
         self.bus.publish(self.bus.keys.error(self.service), error)
 
     def _emit(self, event: Event) -> None:
+        if isinstance(event, ScriptEvent):  # written down before it is said: a kill right after loses nothing
+            if event.status == "accepted":
+                self.journal.take(event.script_id, event.intent_id)
+            elif event.status in FINAL_SCRIPT_EVENTS:
+                self.journal.mark("final", event.script_id)
         self.bus.publish(self.bus.keys.event(self.robot), event)
 
     # ---- HTTP --------------------------------------------------------------------------------------

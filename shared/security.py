@@ -235,9 +235,37 @@ def _rules(user: str, g: _Grants) -> Iterable[tuple[str, str, list[str], tuple[s
         ("watch", "ingress", ["declare_liveliness_subscriber", "liveliness_query"], g.watch),
         ("see", "egress", ["liveliness_token", "reply"], g.watch),
     ]
+    # Replay (shared/bus.py, zenoh-ext): a publisher of a replayed key keeps a cache others query, a
+    # liveliness token and heartbeats under <key>/@adv/pub/; its subscribers ask and watch there. Only a
+    # publisher of the key may serve its cache, so nobody else can make up what is replayed.
+    served, asked = _adv(g.publish), _adv(g.subscribe)
+    parts += [
+        ("replay-serve", "ingress", ["put", "declare_queryable", "reply", "liveliness_token"], served),
+        (
+            "replay-be-asked",
+            "egress",
+            ["query", "declare_subscriber", "declare_liveliness_subscriber"],
+            served,
+        ),
+        (
+            "replay-ask",
+            "ingress",
+            ["query", "declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
+            asked,
+        ),
+        ("replay-receive", "egress", ["reply", "put", "liveliness_token", "declare_queryable"], asked),
+    ]
     for what, flow, messages, keys in parts:
         if keys:
             yield f"{user} {what}", flow, messages, keys
+
+
+_REPLAYED_KEYS: Final = re.compile(r"^(\*\*|intent|outcome|robot/[^/]+/(script|cancel|event))$")
+
+
+def _adv(keys: tuple[str, ...]) -> tuple[str, ...]:
+    """Where zenoh-ext's advanced publishers of ``keys`` (the replayed ones) keep their cache and tokens."""
+    return tuple(f"{k}/@adv/pub/**" for k in keys if _REPLAYED_KEYS.match(k))
 
 
 # ---- a deployment's folder -------------------------------------------------------------------------

@@ -99,11 +99,12 @@ def wait_subscribed(bus: Bus, timeout: float = WAIT_TIMEOUT) -> None:
 class RouterProcess:
     """A Zenoh router in a subprocess, listening on a free loopback port; ``close()`` ends it."""
 
-    def __init__(self, timeout: float = START_TIMEOUT) -> None:
+    def __init__(self, timeout: float = START_TIMEOUT, listen: str | None = None) -> None:
         self._dir = tempfile.TemporaryDirectory(prefix="sar-router-")
         ready = Path(self._dir.name) / "endpoints"
         self._log = open(Path(self._dir.name) / "log", "w+b")  # noqa: SIM115 - closed in close()
         args = [sys.executable, "-m", "shared.testing", "router", "--ready-file", str(ready)]
+        args += ["--listen", listen] if listen else []  # a router started again where one was
         self.process = subprocess.Popen(
             args, cwd=ROOT, env=_child_env({}), stdout=self._log, stderr=subprocess.STDOUT
         )
@@ -232,8 +233,8 @@ def _stop(process: subprocess.Popen[bytes], timeout: float) -> int:
 
 
 # ---- the processes this module runs ----------------------------------------------------------------
-def _router_main(ready_file: Path) -> int:
-    with catch_stop() as stop, open_router() as router:
+def _router_main(ready_file: Path, listen: str | None = None) -> int:
+    with catch_stop() as stop, open_router(*([(listen,)] if listen else [])) as router:
         tmp = ready_file.with_suffix(".tmp")
         tmp.write_text(" ".join(router.endpoints) + "\n")
         tmp.replace(ready_file)  # the parent never reads half a file
@@ -283,9 +284,10 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     router = sub.add_parser("router", help="open a router on a free loopback port")
     router.add_argument("--ready-file", type=Path, required=True, help="where to write its endpoints")
+    router.add_argument("--listen", help="the endpoint to listen on (default: a free loopback port)")
     sub.add_parser("echo", help="run the echo service")
     args = parser.parse_args(argv)
-    return _router_main(args.ready_file) if args.command == "router" else _echo_main()
+    return _router_main(args.ready_file, args.listen) if args.command == "router" else _echo_main()
 
 
 if __name__ == "__main__":

@@ -21,6 +21,10 @@ from shared.keys import ANY
 from shared.messages import Capabilities
 
 QUERY_TIMEOUT: Final = 1.0
+GONE_GRACE: Final = 0.5
+"""Seconds an instance whose token went stays counted, in case it comes straight back: when the
+planner's own session is cut off and joins again, every token goes and returns within milliseconds, and
+the intents recovered meanwhile must not find no robot alive."""
 log = logs.get_logger("planner.robots")
 
 Instance = tuple[str, str]  # (service, instance)
@@ -65,14 +69,25 @@ class LiveRobots:
                 self._present.add(instance)
             else:
                 self._present.discard(instance)
-                gone = [robot for robot, (by, _) in self._served.items() if by == instance]
-                for robot in gone:
-                    del self._served[robot]
-                if gone:
-                    self._publish()
-                    log.info("robots gone", robots=gone, instance=presence.instance)
         if presence.alive:
             self._wanted.set()
+        else:
+            timer = threading.Timer(GONE_GRACE, self._gone, (instance,))
+            timer.daemon = True
+            timer.start()
+
+    def _gone(self, instance: Instance) -> None:
+        """Forget the robots ``instance`` served, unless it came back within :data:`GONE_GRACE`."""
+        with self._lock:
+            if instance in self._present:
+                return
+            gone = [robot for robot, (by, _) in self._served.items() if by == instance]
+            for robot in gone:
+                del self._served[robot]
+            if gone:
+                self._publish()
+        if gone:
+            log.info("robots gone", robots=gone, instance=instance[1])
 
     def _refresh_when_wanted(self) -> None:
         while True:

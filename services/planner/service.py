@@ -61,7 +61,7 @@ from services.planner.validate import validate
 from shared import logs
 from shared.bus import Bus, BusError, Received
 from shared.config import BusConfig
-from shared.delivery import INTENT_QUEUE, RecentIds
+from shared.delivery import INTENT_QUEUE, IdJournal, journal_path
 from shared.gc_pause import gc_paused
 from shared.messages import (
     ActionScript,
@@ -223,7 +223,9 @@ class PlannerService:
         self._planning = Lock()
         self._error_key = bus.keys.error(SERVICE)
         self._coverage: tuple[BehaviourPlanner, dict[str, Any]] | None = None
-        self._answered = RecentIds()  # intent ids answered (by the intent worker only), to refuse a copy
+        # Intent ids answered (by the intent worker only), to refuse a copy; kept in a file, so a planner
+        # started again is not made to plan twice what is replayed to it (docs/architecture.md, "Restarts").
+        self._answered = IdJournal(journal_path(bus.keys.namespace, SERVICE, bus.origin.instance))
 
     @property
     def robots(self) -> tuple[str, ...]:
@@ -241,6 +243,7 @@ class PlannerService:
             on_error=self._on_bad_intent,
             on_shed=self._on_shed_intent,
             queue_size=INTENT_QUEUE,
+            replay=True,
         )
         self.bus.queryable(keys.plan(), Intent, self._on_plan)
         self.bus.queryable(keys.state_query(), None, self._on_state_query)
@@ -330,7 +333,10 @@ class PlannerService:
 
     def _serve_intent(self, intent: Intent, received: Received) -> None:
         started = time.time_ns()
-        if self._answered.add(intent.id):
+        if intent.id in self._answered.earlier:  # answered before this planner started: replayed to it
+            log.info("intent answered before a restart: not planned again", intent=intent.intent)
+            return
+        if self._answered.take(intent.id):
             outcome, scripts = self._decided(intent)
         else:  # a second copy (a sender's retry, a replay): its first is answered, it is not planned again
             outcome, scripts = self._rejected(intent, DUPLICATE), []
@@ -353,7 +359,10 @@ class PlannerService:
         except MessageError as err:
             self._bad_intent(_named(err, "Intent", received.key), raw, received)
             return
+        if intent.id in self._answered.earlier:  # answered before this planner started: replayed to it
+            return
         reason = f"overloaded: {INTENT_QUEUE} intents are waiting to be planned; send it again later"
+        self._answered.mark("overloaded", intent.id)  # answered: not replayed to a restarted planner
         self.bus.publish(self.bus.keys.outcome(), self._outcome(intent, "overloaded", reason=reason))
         # (not logged one by one: the bus logs how many were shed, and the outcome names each)
 
