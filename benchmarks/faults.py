@@ -355,6 +355,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--targets", nargs="*", default=list(TARGETS))
     parser.add_argument("--write", action="store_true", help=f"write {RESULTS.relative_to(Path.cwd())}")
     args = parser.parse_args(argv)
+    described = machine.describe()  # the load as it starts
     results = []
     with stack("faults-bench", lease_ms=None) as (s, bus):
         for target in args.targets:
@@ -362,14 +363,14 @@ def main(argv: list[str] | None = None) -> int:
                 r = inject(s, bus, target, fault, args.stop, rate=args.rate)
                 print(r, flush=True)
                 results.append(r)
-    text = _report(results, args, " ".join(f"{x:.2f}" for x in os.getloadavg()))
+    text = _report(results, args, described, " ".join(f"{x:.2f}" for x in os.getloadavg()))
     print(text)
     if args.write:
         RESULTS.write_text(text)
     return 0 if all(r.clean for r in results) else 1
 
 
-def _report(results: list[Result], args: argparse.Namespace, after: str) -> str:
+def _report(results: list[Result], args: argparse.Namespace, described: str, after: str) -> str:
     rows = "\n".join(
         f"| {r.target} | {r.fault} | {r.seconds:g} | {r.sent} | {r.silent} | {r.doubled} | {r.unfinished} "
         f"| {r.never_reached} | {r.recover_s:g} | {_counts(r.statuses)} | {_counts(r.errors)} |"
@@ -386,7 +387,7 @@ default lease (10 s). Counted once all had settled: intents without an outcome (
 that no bridge ever answered (*lost*); *recover*: from the fault to the last answer to an intent sent
 during it.
 
-{machine.describe()}; at the end {after}; {datetime.now(UTC):%Y-%m-%d %H:%M} UTC.
+{described}; at the end {after}; {datetime.now(UTC):%Y-%m-%d %H:%M} UTC.
 
 | target | fault | down s | sent | silent | doubled | unfinished | lost | recover s | outcomes | final errors |
 |---|---|---|---|---|---|---|---|---|---|---|

@@ -238,8 +238,11 @@ def _rules(user: str, g: _Grants) -> Iterable[tuple[str, str, list[str], tuple[s
     # Replay (shared/bus.py, zenoh-ext): a publisher of a replayed key keeps a cache others query, a
     # liveliness token and heartbeats under <key>/@adv/pub/; its subscribers ask and watch there. Only a
     # publisher of the key may serve its cache, so nobody else can make up what is replayed.
+    # A cache's replies carry the samples' own keys: those flow as replies on the key itself.
     served, asked = _adv(g.publish), _adv(g.subscribe)
     parts += [
+        ("replay-answer", "ingress", ["reply"], _replayed(g.publish)),
+        ("replay-answered", "egress", ["reply"], _replayed(g.subscribe)),
         ("replay-serve", "ingress", ["put", "declare_queryable", "reply", "liveliness_token"], served),
         (
             "replay-be-asked",
@@ -263,9 +266,14 @@ def _rules(user: str, g: _Grants) -> Iterable[tuple[str, str, list[str], tuple[s
 _REPLAYED_KEYS: Final = re.compile(r"^(\*\*|intent|outcome|robot/[^/]+/(script|cancel|event))$")
 
 
+def _replayed(keys: tuple[str, ...]) -> tuple[str, ...]:
+    """Those of ``keys`` that the bus publishes for replay (``shared/bus.py``, ``REPLAYED``)."""
+    return tuple(k for k in keys if _REPLAYED_KEYS.match(k))
+
+
 def _adv(keys: tuple[str, ...]) -> tuple[str, ...]:
     """Where zenoh-ext's advanced publishers of ``keys`` (the replayed ones) keep their cache and tokens."""
-    return tuple(f"{k}/@adv/pub/**" for k in keys if _REPLAYED_KEYS.match(k))
+    return tuple(f"{k}/@adv/pub/**" for k in _replayed(keys))
 
 
 # ---- a deployment's folder -------------------------------------------------------------------------

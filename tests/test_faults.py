@@ -11,14 +11,23 @@ how much longer it lasts only changes how much is recovered. ``benchmarks/faults
 
 from __future__ import annotations
 
+import os
+import threading
+from collections import defaultdict
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from benchmarks.faults import TARGETS, Stack, inject, stack
-from shared.bus import Bus
+from benchmarks.overload import wait_addressed
+from sar import robots as registry
+from shared import security
+from shared.bus import Bus, Presence, Received, open_router
 from shared.delivery import IdJournal
+from shared.keys import ANY
+from shared.messages import Action, ActionScript, Intent, Outcome, ScriptEvent
+from shared.testing import ServiceProcess, wait_until
 
 LEASE_MS = 2000
 STOP_S = 3.0
@@ -48,6 +57,78 @@ def test_nothing_is_lost_when_a_service_is_killed_or_stopped(
     if target in ("misty", "nao") and fault == "kill":
         # What the killed bridge had accepted was answered by the one started again, not run twice.
         assert set(result.errors) <= {"bridge restarted", "overloaded"}, result.errors
+
+
+# ---- replay through the secured router: the role policy lets it through, and only from publishers ----
+def test_through_the_secured_router_a_restarted_planner_gets_what_was_sent_while_it_was_down(
+    tmp_path: Path,
+) -> None:
+    deployment = security.create(tmp_path / "deployment", robots=tuple(registry.names()))
+    ns = f"t-faults-sec-{os.getpid()}"
+    env = {"SAR_STATE_DIR": str(tmp_path / "state")}
+    with open_router(["tls/127.0.0.1:0"], secure=deployment) as router:
+        role = lambda user: router.client_config(ns, instance=f"{user}-1", user=user)  # noqa: E731
+        outcomes: dict[str, list[Outcome]] = defaultdict(list)
+        events: dict[str, list[str]] = defaultdict(list)
+        alive: set[str] = set()
+        lock = threading.Lock()
+
+        def on_outcome(o: Outcome, _: Received) -> None:
+            with lock:
+                outcomes[o.intent_id].append(o)
+
+        def on_event(e: ScriptEvent, _: Received) -> None:
+            with lock:
+                events[e.script_id].append(e.status)
+
+        def on_presence(p: Presence) -> None:
+            with lock:
+                (alive.add if p.alive else alive.discard)(p.instance)
+
+        def planner() -> ServiceProcess:
+            process = ServiceProcess("services.planner", config=role("planner"), env=env)
+            assert wait_until(lambda: "planner-1" in alive, timeout=30), process.output()
+            return process
+
+        with (
+            Bus("console", role("console")) as console,
+            Bus("perception", role("perception-tangram")) as perception,
+            ServiceProcess("services.simrobot", ("--robot", "misty"), config=role("bridge-misty"), env=env),
+        ):
+            console.watch(on_presence)
+            console.subscribe(console.keys.outcome(), Outcome, on_outcome, replay=True)
+            console.subscribe(console.keys.event(ANY), ScriptEvent, on_event, replay=True)
+            first = planner()  # (no wait_subscribed: its probe key is outside what the policy allows)
+            wait_addressed(console)
+            first.process.kill()
+            first.process.wait()
+            first.__exit__()
+            assert wait_until(lambda: "planner-1" not in alive)
+            sent = [
+                Intent(origin=console.origin, intent="instruct", robots=("misty",), conditions={"level": 3})
+                for _ in range(5)
+            ]
+            for intent in sent:  # nobody plans these now: the console's advanced publisher keeps them
+                console.publish(console.keys.intent(), intent)
+            # A perception source may not publish a script, nor serve a cache of scripts to replay.
+            forged = ActionScript(
+                origin=perception.origin,
+                intent_id="forged-intent",
+                robot="misty",
+                intent="instruct",
+                description="not from the planner",
+                actionList=(Action("SayText", ("open the door",)),),
+            )
+            perception.publish(perception.keys.script("misty"), forged)
+            with planner() as second:
+                replayed = wait_until(lambda: all(outcomes.get(i.id) for i in sent), timeout=30)
+                assert replayed, second.output()
+                with lock:
+                    assert [len(outcomes[i.id]) for i in sent] == [1] * len(sent)
+                    assert {outcomes[i.id][0].status for i in sent} == {"planned"}
+                scripts = [outcomes[i.id][0].scripts["misty"] for i in sent]
+                assert wait_until(lambda: all(events.get(s) for s in scripts))
+                assert forged.id not in events
 
 
 # ---- the journal that carries what was taken across a restart --------------------------------------

@@ -1,0 +1,157 @@
+"""Soak: the whole stack under a steady 50 intents a second for a long time, every service's memory watched.
+
+The stack of ``benchmarks/faults.py`` (a router, the planner, the Misty and NAO bridges with their
+simulators, the decider, the recorder, all real processes); a client sends intents for both robots at
+``--rate`` for ``--seconds``. The resident memory (RSS) of each process is read from ``/proc`` once the
+warm-up is over (the caches of replay and duplicate ids filling up is the warm-up) and again at the end:
+the claim is that it stays flat (within ``FLAT_MIB``) and that nothing is lost: every intent one outcome,
+every accepted script one final event, every planned script answered by its bridge.
+
+    .venv/bin/python benchmarks/soak.py [--seconds 1800] [--rate 50] [--write]
+
+``--write`` writes ``benchmarks/results/soak.md`` with the duration actually run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks import machine  # noqa: E402 - after the path fix, to run from a checkout
+from benchmarks.faults import ROBOTS, Ledger, Sender, Stack, stack  # noqa: E402
+from shared.bus import Bus  # noqa: E402
+from shared.messages import Cancel  # noqa: E402
+from shared.testing import wait_subscribed, wait_until  # noqa: E402
+
+RESULTS = Path(__file__).resolve().parent / "results" / "soak.md"
+FLAT_MIB = 5.0
+WARM_UP = 30.0  # seconds of load before the first reading: replay caches (1,024 samples a key) fill
+SETTLE = 120.0
+
+
+def rss_mib(pid: int) -> float:
+    """The resident memory of process ``pid``, in MiB (Linux ``/proc``)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError(f"no VmRSS for pid {pid}")
+
+
+def pids(s: Stack) -> dict[str, int]:
+    """Every process of the stack by name (the router too)."""
+    return {"router": s.router.process.pid, **{name: p.process.pid for name, p in s.running.items()}}
+
+
+@dataclass(frozen=True)
+class Soak:
+    """What a soak measured."""
+
+    seconds: float  # of load after the warm-up
+    rate: float
+    sent: int
+    silent: int
+    doubled: int
+    unfinished: int
+    never_reached: int
+    start_mib: dict[str, float]
+    end_mib: dict[str, float]
+    statuses: dict[str, int]
+    errors: dict[str, int]
+
+    def growth(self) -> dict[str, float]:
+        return {n: round(self.end_mib[n] - self.start_mib[n], 1) for n in self.start_mib}
+
+    @property
+    def lost(self) -> int:
+        return self.silent + self.doubled + self.unfinished + self.never_reached
+
+    @property
+    def flat(self) -> bool:
+        return all(g <= FLAT_MIB for g in self.growth().values())
+
+
+def soak(s: Stack, bus: Bus, seconds: float, rate: float, warm_up: float = WARM_UP) -> Soak:
+    """Send ``rate`` intents a second for ``warm_up + seconds``; memory read after the warm-up and at the end."""
+    ledger = Ledger()
+    ledger.watch(bus)
+    wait_subscribed(bus)
+    with Sender(bus, ledger, rate):
+        time.sleep(warm_up)  # the load is the clock here: the readings are taken while it runs
+        start = {n: rss_mib(p) for n, p in pids(s).items()}
+        began = time.monotonic()
+        time.sleep(seconds)
+        ran = time.monotonic() - began
+    for robot in ROBOTS:
+        bus.publish(bus.keys.cancel(robot), Cancel(origin=bus.origin, robot=robot, reason="soak over"))
+    wait_until(ledger.settled, timeout=SETTLE)
+    end = {n: rss_mib(p) for n, p in pids(s).items()}
+    ledger.close()
+    return Soak(
+        seconds=round(ran, 1),
+        rate=rate,
+        sent=len(ledger.sent_ns),
+        silent=len(ledger.silent()),
+        doubled=len(ledger.doubled()),
+        unfinished=len(ledger.unfinished()),
+        never_reached=len(ledger.never_reached()),
+        start_mib={n: round(v, 1) for n, v in start.items()},
+        end_mib={n: round(v, 1) for n, v in end.items()},
+        statuses=dict(ledger.statuses()),
+        errors=dict(ledger.error_counts()),
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=1800.0, help="of load after the warm-up")
+    parser.add_argument("--rate", type=float, default=50.0, help="intents a second (%(default)s)")
+    parser.add_argument("--write", action="store_true", help="write benchmarks/results/soak.md")
+    args = parser.parse_args(argv)
+    described = machine.describe()
+    started = datetime.now(UTC)
+    with stack("soak-bench", lease_ms=None) as (s, bus):
+        result = soak(s, bus, args.seconds, args.rate)
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    text = _report(result, described, started, load)
+    print(text)
+    if args.write:
+        RESULTS.write_text(text)
+    return 0 if result.flat and not result.lost else 1
+
+
+def _report(r: Soak, described: str, started: datetime, load: str) -> str:
+    rows = "\n".join(
+        f"| {n} | {r.start_mib[n]:.1f} | {r.end_mib[n]:.1f} | {r.growth()[n]:+.1f} |" for n in r.start_mib
+    )
+    counts = ", ".join(f"{k} {v}" for k, v in sorted(r.statuses.items()))
+    errors = ", ".join(f"{k} {v}" for k, v in sorted(r.errors.items())) or "none"
+    return f"""# Soak
+
+`benchmarks/soak.py`, run {started:%Y-%m-%d %H:%M} UTC: the stack of `benchmarks/faults.py` (a router,
+the planner, the Misty and NAO bridges with their simulators at 0.05 of their durations, the decider, the
+recorder; real processes), {r.rate:g} intents a second for both robots, **{r.seconds / 60:.1f} minutes**
+of load after a {WARM_UP:g} s warm-up (the issue asks for 30 minutes; this is what was run). Machine:
+{described}; at the end {load}.
+
+- Intents sent {r.sent}: without an outcome {r.silent}, with two {r.doubled}. Outcomes: {counts}.
+- Scripts accepted without a final event: {r.unfinished}; planned scripts no bridge answered:
+  {r.never_reached}. Final errors: {errors} (a script reaching a robot still busy with 8 waiting is
+  shed, answered `failed` with `overloaded: …`; every behaviour runs for about 3.4 s of pauses).
+- Memory (RSS, MiB), after the warm-up and at the end; flat means within {FLAT_MIB:g} MiB:
+  {"flat" if r.flat else "NOT flat"}.
+
+| process | start | end | growth |
+|---|---|---|---|
+{rows}
+"""
+
+
+if __name__ == "__main__":
+    sys.exit(main())
