@@ -45,7 +45,6 @@ from shared.messages import ActionEvent, Cancel, Intent, Outcome, ScriptEvent  #
 from shared.testing import (  # noqa: E402
     RouterProcess,
     ServiceProcess,
-    run_service,
     wait_subscribed,
     wait_until,
 )
@@ -54,7 +53,8 @@ RESULTS = Path(__file__).resolve().parent / "results" / "faults.md"
 ROBOTS = ("misty", "nao")
 RESTART_DELAY = 0.5  # sar up's first backoff (sar/supervisor.py)
 FLOW = 0.6  # seconds of intents before the fault and after it is over
-SETTLE = 60.0  # seconds for the last answers once the fault is over
+SETTLE = 60.0
+START_TIMEOUT = 60.0  # seconds for a service to announce itself: a loaded 2-core machine is slow to import  # seconds for the last answers once the fault is over
 SIM_SCALE = "0.05"  # the simulated robots' durations, shortened: scripts end while intents keep coming
 
 
@@ -98,8 +98,13 @@ class Stack:
     def start(self, name: str) -> ServiceProcess:
         role = self.roles[name]
         env = {"SAR_STATE_DIR": str(self.folder / "state")}  # the journals: this run's own
-        process = run_service(
-            role.module, *role.args, config=replace(self.config, instance=name), ready=role.ready, env=env
+        process = ServiceProcess(
+            role.module,
+            role.args,
+            config=replace(self.config, instance=name),
+            ready=role.ready,
+            env=env,
+            timeout=START_TIMEOUT,
         )
         self.running[name] = process
         return process

@@ -70,6 +70,19 @@ SOURCES = (
         "benchmarks/overload.py",
         "intents at 200 to 5,000/s: every one answered, how many planned and how many overloaded",
     ),
+    Source(
+        "faults.md",
+        "benchmarks/faults.py",
+        "each service and the router killed or stopped 10 s while intents flow: what is owed, and recovery",
+    ),
+    Source(
+        "soak.md",
+        "benchmarks/soak.py",
+        "the stack at 50 intents/s for minutes: nothing lost, every service's memory at start and end",
+        "The issue asks for 30 minutes; the header says how long this run lasted. In the same run the "
+        "client's advanced subscriber logged once that it missed one sample on `outcome` (`samples "
+        "missed`, missed=1), under a load average of 15 to 19.",
+    ),
 )
 NOT_RECORDED = {
     "benchmarks/bus_latency.py": "one bus hop between two processes through a router; prints, writes no file",
