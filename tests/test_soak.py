@@ -37,8 +37,9 @@ def test_minutes_at_fifty_intents_a_second_lose_nothing(soaked: Soak) -> None:
 @pytest.mark.soak
 @pytest.mark.xfail(
     strict=True,
-    reason="not flat yet: over 10 minutes (benchmarks/results/soak.md) the recorder grew 79 MiB and each "
-    "bridge, shedding most scripts, about 30 MiB; the router and the decider stayed flat",
+    reason="not flat yet: the recorder grew 24 MiB in a 3-minute run and 79 MiB in 10 minutes "
+    "(benchmarks/results/soak.md); over those 10 minutes each bridge, shedding most scripts, grew about "
+    "30 MiB and the planner 8 MiB; the router and the decider stayed flat",
 )
 def test_minutes_at_fifty_intents_a_second_keep_every_services_memory_flat(soaked: Soak) -> None:
     growth = soaked.growth()
