@@ -61,7 +61,8 @@ class Soak:
     unfinished: int
     never_reached: int
     start_mib: dict[str, float]
-    end_mib: dict[str, float]
+    quarters_mib: list[dict[str, float]]  # under load, at each quarter of ``seconds``
+    end_mib: dict[str, float]  # once everything settled
     statuses: dict[str, int]
     errors: dict[str, int]
 
@@ -86,7 +87,10 @@ def soak(s: Stack, bus: Bus, seconds: float, rate: float, warm_up: float = WARM_
         time.sleep(warm_up)  # the load is the clock here: the readings are taken while it runs
         start = {n: rss_mib(p) for n, p in pids(s).items()}
         began = time.monotonic()
-        time.sleep(seconds)
+        quarters: list[dict[str, float]] = []
+        for quarter in range(1, 5):  # a reading each quarter: growth that levels off is a queue filling
+            time.sleep(max(0.0, began + seconds * quarter / 4 - time.monotonic()))
+            quarters.append({n: round(rss_mib(p), 1) for n, p in pids(s).items()})
         ran = time.monotonic() - began
     for robot in ROBOTS:
         bus.publish(bus.keys.cancel(robot), Cancel(origin=bus.origin, robot=robot, reason="soak over"))
@@ -102,6 +106,7 @@ def soak(s: Stack, bus: Bus, seconds: float, rate: float, warm_up: float = WARM_
         unfinished=len(ledger.unfinished()),
         never_reached=len(ledger.never_reached()),
         start_mib={n: round(v, 1) for n, v in start.items()},
+        quarters_mib=quarters,
         end_mib={n: round(v, 1) for n, v in end.items()},
         statuses=dict(ledger.statuses()),
         errors=dict(ledger.error_counts()),
@@ -128,7 +133,10 @@ def main(argv: list[str] | None = None) -> int:
 
 def _report(r: Soak, described: str, started: datetime, load: str) -> str:
     rows = "\n".join(
-        f"| {n} | {r.start_mib[n]:.1f} | {r.end_mib[n]:.1f} | {r.growth()[n]:+.1f} |" for n in r.start_mib
+        f"| {n} | {r.start_mib[n]:.1f} | "
+        + " | ".join(f"{q[n]:.1f}" for q in r.quarters_mib)
+        + f" | {r.end_mib[n]:.1f} | {r.growth()[n]:+.1f} |"
+        for n in r.start_mib
     )
     counts = ", ".join(f"{k} {v}" for k, v in sorted(r.statuses.items()))
     errors = ", ".join(f"{k} {v}" for k, v in sorted(r.errors.items())) or "none"
@@ -144,11 +152,11 @@ of load after a {WARM_UP:g} s warm-up (the issue asks for 30 minutes; this is wh
 - Scripts accepted without a final event: {r.unfinished}; planned scripts no bridge answered:
   {r.never_reached}. Final errors: {errors} (a script reaching a robot still busy with 8 waiting is
   shed, answered `failed` with `overloaded: …`; every behaviour runs for about 3.4 s of pauses).
-- Memory (RSS, MiB), after the warm-up and at the end; flat means within {FLAT_MIB:g} MiB:
-  {"flat" if r.flat else "NOT flat"}.
+- Memory (RSS, MiB): after the warm-up, at each quarter of the load, and at the end once everything
+  had settled; flat means the end within {FLAT_MIB:g} MiB of the start: {"flat" if r.flat else "NOT flat"}.
 
-| process | start | end | growth |
-|---|---|---|---|
+| process | start | 1/4 | 1/2 | 3/4 | 4/4 | end | growth |
+|---|---|---|---|---|---|---|---|
 {rows}
 """
 

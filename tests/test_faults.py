@@ -15,8 +15,10 @@ import os
 import threading
 from collections import defaultdict
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from benchmarks.faults import TARGETS, Stack, inject, stack
@@ -26,8 +28,8 @@ from shared import security
 from shared.bus import Bus, Presence, Received, open_router
 from shared.delivery import IdJournal
 from shared.keys import ANY
-from shared.messages import Action, ActionScript, Intent, Outcome, ScriptEvent
-from shared.testing import ServiceProcess, wait_until
+from shared.messages import Action, ActionScript, Cancel, Intent, Outcome, ScriptEvent, new_id, now
+from shared.testing import ServiceProcess, run_service, start_router, wait_subscribed, wait_until
 
 LEASE_MS = 2000
 STOP_S = 3.0
@@ -55,11 +57,67 @@ def test_nothing_is_lost_when_a_service_is_killed_or_stopped(
     assert result.final_twice == 0, result
     assert result.never_reached == 0, f"planned scripts no bridge answered: {result}"
     if target in ("misty", "nao") and fault == "kill":
-        # What the killed bridge had accepted was answered by the one started again, not run twice.
+        # What the killed bridge had accepted (it is always busy at this rate) was answered by the one
+        # started again, not run twice.
+        assert "bridge restarted" in result.errors, result.errors
         assert set(result.errors) <= {"bridge restarted", "overloaded"}, result.errors
 
 
+# ---- a cancel that comes before its script --------------------------------------------------------
+def test_a_script_whose_cancel_came_first_is_answered_cancelled_and_never_run(tmp_path: Path) -> None:
+    with start_router() as router:
+        config = router.client_config("t-faults-cancel-first")
+        env = {"SAR_STATE_DIR": str(tmp_path)}
+        with (
+            run_service(
+                "services.simrobot",
+                "--robot",
+                "misty",
+                config=replace(config, instance="r1"),
+                ready="simrobot",
+                env=env,
+            ),
+            Bus("test", config) as bus,
+        ):
+            events: dict[str, list[ScriptEvent]] = defaultdict(list)
+            bus.subscribe(bus.keys.event("misty"), ScriptEvent, lambda e, _: events[e.script_id].append(e))
+            wait_subscribed(bus)
+            pause = (Action("Pause", (50,)),)
+            older = ActionScript(
+                origin=bus.origin,
+                intent_id=new_id(),
+                robot="misty",
+                intent="instruct",
+                description="t",
+                actionList=pause,
+            )
+            named = msgspec.structs.replace(older, id=new_id(), time=now())
+            cancel = Cancel(origin=bus.origin, robot="misty", script_id=named.id)
+            everything = Cancel(origin=bus.origin, robot="misty")  # after ``older`` was made
+            bus.publish(bus.keys.cancel("misty"), cancel)
+            bus.publish(bus.keys.cancel("misty"), everything)
+            # The cancels first, as a replay may bring them: proof that the bridge has handled them is a
+            # probe script cancelled the same way (cancels are handled in order, on a worker of their own).
+            for _ in range(50):
+                probe = msgspec.structs.replace(older, id=new_id(), time=now())
+                bus.publish(
+                    bus.keys.cancel("misty"), Cancel(origin=bus.origin, robot="misty", script_id=probe.id)
+                )
+                bus.publish(bus.keys.script("misty"), probe)
+                assert wait_until(lambda p=probe: events.get(p.id))
+                if events[probe.id][0].status == "cancelled":
+                    break
+            later = msgspec.structs.replace(older, id=new_id(), time=now())
+            for script in (named, older, later):
+                bus.publish(bus.keys.script("misty"), script)
+            assert wait_until(lambda: all(events.get(s.id) for s in (named, older)))
+            assert wait_until(lambda: "finished" in [e.status for e in events.get(later.id, [])])
+            assert [(e.status, e.by) for e in events[named.id]] == [("cancelled", cancel.id)]
+            assert [(e.status, e.by) for e in events[older.id]] == [("cancelled", everything.id)]
+
+
 # ---- replay through the secured router: the role policy lets it through, and only from publishers ----
+@pytest.mark.slow
 def test_through_the_secured_router_a_restarted_planner_gets_what_was_sent_while_it_was_down(
     tmp_path: Path,
 ) -> None:
