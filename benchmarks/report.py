@@ -79,9 +79,10 @@ SOURCES = (
         "soak.md",
         "benchmarks/soak.py",
         "the stack at 50 intents/s for minutes: nothing lost, every service's memory at start and end",
-        "The issue asks for 30 minutes; the header says how long this run lasted. In the same run the "
-        "client's advanced subscriber logged once that it missed one sample on `outcome` (`samples "
-        "missed`, missed=1), under a load average of 15 to 19.",
+        "The issue asks for 30 minutes; the header says how long this run lasted. An earlier 10-minute "
+        "run of the same code (load average 15 to 19) sent 31,501 intents: 1 got no outcome, and its "
+        "client's advanced subscriber logged once that it missed one sample on `outcome` and could not "
+        "recover it; RSS grew by 79 MiB in the recorder, 30 MiB in each bridge, 8 MiB in the planner.",
     ),
 )
 NOT_RECORDED = {

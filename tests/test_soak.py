@@ -37,9 +37,8 @@ def test_minutes_at_fifty_intents_a_second_lose_nothing(soaked: Soak) -> None:
 @pytest.mark.soak
 @pytest.mark.xfail(
     strict=True,
-    reason="not flat yet: the recorder grew 24 MiB in a 3-minute run and 79 MiB in 10 minutes "
-    "(benchmarks/results/soak.md); over those 10 minutes each bridge, shedding most scripts, grew about "
-    "30 MiB and the planner 8 MiB; the router and the decider stayed flat",
+    reason="not flat yet (benchmarks/results/soak.md): over 8 minutes each bridge, shedding most scripts, "
+    "grew 25-28 MiB and still growing, the recorder 18 MiB, the planner 6 MiB; router and decider flat",
 )
 def test_minutes_at_fifty_intents_a_second_keep_every_services_memory_flat(soaked: Soak) -> None:
     growth = soaked.growth()
