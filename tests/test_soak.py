@@ -37,7 +37,7 @@ def test_minutes_at_fifty_intents_a_second_lose_nothing(soaked: Soak) -> None:
 @pytest.mark.soak
 def test_minutes_at_fifty_intents_a_second_keep_every_services_memory_flat(soaked: Soak) -> None:
     # Longer runs are not flat yet (benchmarks/results/soak.md: the bridges grow from about the fifth
-    # minute on); three minutes hold the bound, unless the machine is so loaded that the recorder falls
-    # behind and its queue (16,384 samples) fills.
+    # minute on). Four minutes held it twice (load average near 15); one 3-minute run beside other test
+    # runs (load average near 20) saw the recorder grow 24 MiB.
     growth = soaked.growth()
     assert all(g <= FLAT_MIB for g in growth.values()), f"RSS growth, MiB: {growth}"
