@@ -19,7 +19,17 @@ Timing (``docs/architecture.md``, "Execution on robots"), the same on every robo
   speaks (the runner keeps this queue, so a driver is asked to speak only when the robot is silent).
   Actions after it do not wait. Its ``started`` event comes when it is really spoken.
 - A script has ``finished`` when every action has completed as the robot reports it (speech on its TTS
-  completion, motion after its duration); ``failed`` if any action failed (``error`` names each one).
+  completion, motion after its duration); ``failed`` if any action failed (``error`` names each one);
+  ``interrupted`` if none failed but one was stopped on the robot by something outside the stack
+  (its Done raised :class:`Interrupted` while the runner had stopped nothing: someone stopped its
+  speech); that action's event is ``failed`` with an ``error`` that starts "interrupted:".
+- Readiness: a driver with ``ready()`` is asked before a script's first action is due; if it raises
+  (or takes more than ``ready_timeout``), the script is ``failed`` up front with ``error`` "not started:
+  …" and none of its actions is sent (a robot whose event stream is down would run half of it).
+- Each action's completion is awaited for as long as the action should take (the driver's
+  ``expected_seconds(call)``: speech at the robot's rate, a motion's duration) times ``TIMEOUT_SLACK``
+  plus ``TIMEOUT_GRACE``, else ``action_timeout``; an action without completion by then is stopped on
+  the robot (``stop_speech`` for the voice, ``stop_motion`` for the rest) and ``failed``.
 
 Events (``shared.messages``), all passed to ``emit``
 ----------------------------------------------------
@@ -60,6 +70,12 @@ vocabularies, plus ``stop_speech`` and ``stop_motion``; for the ontology's actio
 - The returned :data:`Done` resolves when the robot reports the action complete, or raises
   :class:`DriverError` if the robot reports a failure. It may raise :class:`Interrupted` after a stop.
 - ``left``/``right`` are the robot's own (its left arm, turning to its left), whatever the robot's API calls them.
+- Optionally, ``async ready()``: returns once the robot can run a script as a whole (its event stream
+  up, say), or raises :class:`DriverError` saying why not; the runner bounds it (see Readiness).
+- Optionally, ``expected_seconds(call) -> float | None``: how long ``call`` should take on the robot
+  once taken (its completion bound, see above); None: unknown.
+- A driver's calls are sent at most once once they may have reached the robot: one whose answer was
+  lost raises :class:`DriverError` (never re-sent; ``shared/robot_http.py`` holds it for HTTP robots).
 - Optionally, ``prepare(actions)`` (not async; it must not block): the runner calls it with a script's
   ``actionList`` when the script starts, before any action is due, so a driver may ready in the
   background what takes the robot long to take (a sound to upload); the actions come when due as ever.
@@ -114,6 +130,10 @@ def driven(ontology: onto.Ontology | None = None) -> dict[str, onto.RobotAction]
 
 
 SHUTDOWN: Final = "shutdown"
+INTERRUPTED: Final = "interrupted"  # the prefix of an interrupted action's error
+TIMEOUT_SLACK: Final = 1.5  # an action's completion bound: its expected time times this, plus the grace
+TIMEOUT_GRACE: Final = 2.0  # seconds: for the robot's answers and a busy computer
+READY_TIMEOUT: Final = 5.0
 DUPLICATE: Final = "duplicate: a script with this id was accepted already; it is not run again"
 
 
@@ -302,6 +322,7 @@ class _Run:
     # per channel, the turn of its last command: done when the next may go (speech: once heard)
     turns: dict[str, asyncio.Future[None]] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
+    interruptions: list[str] = field(default_factory=list)
 
 
 class _Report:
@@ -319,6 +340,10 @@ class _Report:
     def failed(self, error: str) -> None:
         self.run.failures.append(f"action {self.index} ({self.action}): {error}")
         self.emit("failed", error=error)
+
+    def interrupted(self, why: str) -> None:
+        self.run.interruptions.append(f"action {self.index} ({self.action}): {why}")
+        self.emit("failed", error=f"{INTERRUPTED}: {why}")
 
     def emit(self, status: ActionStatus, **detail: object) -> None:
         self.runner._emit_action(self.run, self.index, self.action, status, **detail)
@@ -340,6 +365,7 @@ class ScriptRunner:
         ontology: onto.Ontology | None = None,
         queue_size: int = 8,
         action_timeout: float = 60.0,
+        ready_timeout: float = READY_TIMEOUT,
         clock: Clock | None = None,
     ) -> None:
         if not isinstance(driver.limits, Limits):
@@ -348,6 +374,7 @@ class ScriptRunner:
             raise ValueError("queue_size must be at least 1")
         self.driver, self.robot, self.origin, self.emit = driver, robot, origin, emit
         self.queue_size, self.action_timeout = queue_size, action_timeout
+        self.ready_timeout = ready_timeout
         self.clock: Clock = clock or LoopClock()
         ontology = ontology or onto.load()
         self._specs = _arg_specs(ontology)
@@ -448,9 +475,10 @@ class ScriptRunner:
                 self._emit_script(run.script, status, by=by, run=run)
             elif run.task.exception() is not None:
                 self._emit_script(run.script, "failed", error=f"internal: {run.task.exception()!r}", run=run)
+            elif run.failures:
+                self._emit_script(run.script, "failed", error="; ".join(run.failures), run=run)
             else:
-                error = "; ".join(run.failures)
-                self._emit_script(run.script, "failed" if error else "finished", error=error, run=run)
+                self._emit_script(run.script, "interrupted" if run.interruptions else "finished", run=run)
         finally:
             self._current = None
 
@@ -469,6 +497,10 @@ class ScriptRunner:
                 prepare(run.script.actionList)
             except Exception as err:  # a driver's preparation is an optimisation, never the script's end
                 log.error("prepare failed", robot=self.robot, error=_describe(err))
+        not_ready = await self._not_ready()
+        if not_ready:
+            run.failures.append(f"not started: {not_ready}")
+            return
         try:
             due = self.clock.time()  # when the next action is due, on the script's own clock
             for index, action in enumerate(run.script.actionList):
@@ -486,6 +518,25 @@ class ScriptRunner:
             for task in run.tasks:
                 task.cancel()
             await asyncio.gather(*run.tasks, return_exceptions=True)
+
+    async def _not_ready(self) -> str:
+        """Why the robot cannot run a script now (the driver's ``ready``, bounded), or ``""``."""
+        ready = getattr(self.driver, "ready", None)
+        if ready is None:
+            return ""
+        waiter = asyncio.ensure_future(ready())
+        timer = asyncio.ensure_future(self.clock.sleep(self.ready_timeout))
+        try:
+            finished, _ = await asyncio.wait({waiter, timer}, return_when=asyncio.FIRST_COMPLETED)
+            if waiter not in finished:
+                return f"{self.robot} was not ready within {self.ready_timeout:g} s"
+            waiter.result()
+        except Exception as err:
+            return _describe(err)
+        finally:
+            waiter.cancel()
+            timer.cancel()
+        return ""
 
     def _step(self, run: _Run, index: int, action: Action) -> float | None:
         """Check ``action`` and send its commands in a task of their own; a valid Pause's seconds, else None."""
@@ -576,8 +627,11 @@ class ScriptRunner:
     async def _finish(self, report: _Report, waits: Sequence[asyncio.Task[None]]) -> None:
         results = await asyncio.gather(*waits, return_exceptions=True)
         errors = [r for r in results if isinstance(r, BaseException)]
-        if errors:
-            report.failed(_describe(errors[0]))
+        failures = [e for e in errors if not isinstance(e, Interrupted)]
+        if failures:
+            report.failed(_describe(failures[0]))
+        elif errors:  # stopped on the robot, and not by this runner (its stops end the run first)
+            report.interrupted(_describe(errors[0]))
         else:
             report.emit("completed")
 
@@ -591,14 +645,32 @@ class ScriptRunner:
         except Exception as err:
             raise DriverError(_describe(err)) from err
 
+    def completion_bound(self, call: Action) -> float:
+        """Seconds ``call``'s completion is awaited once the robot took it (see the module docstring)."""
+        expected = getattr(self.driver, "expected_seconds", None)
+        seconds = expected(call) if expected is not None else None
+        if seconds is None:
+            return self.action_timeout
+        return max(0.0, float(seconds)) * TIMEOUT_SLACK + TIMEOUT_GRACE
+
     async def _bounded(self, done: Done, call: Action) -> None:
-        """Await ``done``, failing if the robot reports nothing within ``action_timeout``."""
+        """Await ``done``; if the robot reports nothing within :meth:`completion_bound`, stop the
+        action on the robot and fail."""
+        bound = self.completion_bound(call)
         waiter = asyncio.ensure_future(done)
-        timer = asyncio.ensure_future(self.clock.sleep(self.action_timeout))
+        timer = asyncio.ensure_future(self.clock.sleep(bound))
         try:
             finished, _ = await asyncio.wait({waiter, timer}, return_when=asyncio.FIRST_COMPLETED)
             if waiter not in finished:
-                raise DriverError(f"{call.name}: no completion reported within {self.action_timeout:g} s")
+                waiter.cancel()
+                voice = self._driven[call.name].channel == VOICE
+                stop = self.driver.stop_speech if voice else self.driver.stop_motion
+                try:
+                    await stop()
+                    stopped = "stopped"
+                except Exception as err:
+                    stopped = f"stopping it failed: {_describe(err)}"
+                raise DriverError(f"{call.name}: no completion reported within {bound:g} s; {stopped}")
             waiter.result()
         finally:
             waiter.cancel()

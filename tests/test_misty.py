@@ -38,7 +38,7 @@ from shared.messages import (
     ScriptEvent,
 )
 from shared.robot_limits import Limits, Range
-from shared.script_runner import ScriptRunner
+from shared.script_runner import Interrupted, ScriptRunner
 from shared.testing import ROOT, run_service, start_router, wait_subscribed, wait_until, wait_until_async
 
 ORIGIN = Origin(service="test", instance="t")
@@ -89,7 +89,7 @@ class Rig:
             (await http.post(f"{self.url}/sim/faults", json=fault)).raise_for_status()
 
     def status(self, script_id: str) -> str | None:
-        done = ("finished", "failed", "cancelled", "preempted")
+        done = ("finished", "failed", "cancelled", "preempted", "interrupted")
         found = [e.status for e in self.events if isinstance(e, ScriptEvent) and e.script_id == script_id]
         return next((s for s in reversed(found) if s in done), None)
 
@@ -331,17 +331,93 @@ def test_bad_arguments_come_back_as_misty_errors() -> None:
     run(body())
 
 
-def test_slow_replies_are_retried_when_harmless_and_never_for_speech() -> None:
+def test_a_call_whose_answer_is_lost_is_never_sent_again_motion_or_speech() -> None:
     async def body() -> None:
         async with misty(timeout=0.2) as rig:
             await rig.fault(path="head", status=0, delay=0.5)
-            assert await rig.run(script(Action("LookInDirection", ("up",)))) == "finished"
-            assert [c["path"] for c in await rig.calls()] == ["head", "head"]  # the slow one, then the retry
+            assert await rig.run(script(Action("LookInDirection", ("up",)))) == "failed"
+            error = [e.error for e in rig.actions() if e.status == "failed"][0]
+            assert error.startswith("POST head: ") and "not sent again: it may have run" in error
             await rig.fault(path="tts/speak", status=0, delay=0.5)
             assert await rig.run(script(Action("SayText", ("Hello",)), id="s2")) == "failed"
             error = [e.error for e in rig.actions("s2") if e.status == "failed"][0]
-            assert "tts/speak" in error and "not retried" in error
-            assert [c["path"] for c in await rig.calls()].count("tts/speak") == 1
+            assert "tts/speak" in error and "not sent again" in error
+            await asyncio.sleep(0.6)  # the slow calls have run by now
+            paths = [c["path"] for c in await rig.calls()]
+            assert paths.count("head") == 1 and paths.count("tts/speak") == 1
+
+    run(body())
+
+
+def test_a_frozen_misty_runs_each_motion_once_and_never_speaks_late() -> None:
+    """Misty hangs (0.6 s here, 5 s as observed) while a script is sent: before, ``head`` and
+    ``arms/set`` were sent again and ran twice, and the timed-out speech was spoken on resume."""
+
+    async def body() -> None:
+        async with misty(timeout=0.2) as rig:
+            endings: list[tuple[str, bool]] = []
+            complete = rig.sim.complete
+
+            def record(utterance: server.Utterance, *, interrupted: bool) -> None:
+                endings.append((utterance.text, interrupted))
+                complete(utterance, interrupted=interrupted)
+
+            rig.sim.complete = record  # type: ignore[method-assign]
+            async with httpx.AsyncClient() as http:
+                await http.post(f"{rig.url}/sim/freeze", json={"seconds": 0.6})
+            s = script(
+                Action("LookInDirection", ("left",)),
+                Action("PointAt", ("up", "both")),
+                Action("SayText", ("Hello there",)),
+            )
+            assert await rig.run(s) == "failed"
+            errors = [e.error for e in rig.actions() if e.status == "failed"]
+            assert len(errors) == 3 and all("not sent again: it may have run" in e for e in errors)
+            await rig.until(lambda: len(rig.sim.calls) >= 4, timeout=3)  # the robot is back
+            await asyncio.sleep(0.1)
+            paths = [c["path"] for c in await rig.calls()]
+            assert sorted(p for p in paths if p != "tts/stop") == ["arms/set", "head", "tts/speak"]
+            # the speech the bridge reported failed is stopped as soon as Misty takes it: never heard whole
+            assert paths.index("tts/stop") > paths.index("tts/speak")
+            assert endings == [("Hello there", True)]
+            assert rig.sim.speech.current is None
+
+    run(body())
+
+
+def test_speech_stopped_on_misty_by_someone_else_is_interrupted() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            long = "A sentence long enough to be stopped from Misty's own app while she says it."
+            rig.runner.submit(script(Action("SayText", (long,)), Action("SetEyes", ("happy",))))
+            await rig.until(lambda: rig.sim.speech.current is not None)
+            async with httpx.AsyncClient() as http:
+                await http.post(f"{rig.url}/sim/speech/abort")
+            await rig.until(lambda: rig.status("s1"))
+            assert rig.status("s1") == "interrupted"
+            said = [e for e in rig.actions() if e.index == 0]
+            assert [e.status for e in said] == ["started", "failed"]
+            assert said[-1].error == "interrupted: speech stopped on Misty before its end"
+            assert "tts/stop" not in [c["path"] for c in await rig.calls()]  # the bridge stopped nothing
+
+    run(body())
+
+
+def test_misty_reporting_an_aborted_utterance_with_an_error_flag_is_interrupted() -> None:
+    """What was observed: the completion of a stopped utterance carried ``Error: true`` beside its
+    stop flag, and the bridge reported ``failed`` ("TextToSpeechComplete: True")."""
+
+    async def body() -> None:
+        async with misty() as rig:
+            done = await rig.client.speak("Hello", utterance_id="u1")
+            rig.client._deliver(
+                {
+                    "eventName": rig.client.event_name,
+                    "message": {"UtteranceId": "u1", "Error": True, "Aborted": True},
+                }
+            )
+            with pytest.raises(Interrupted):
+                await done
 
     run(body())
 
@@ -356,20 +432,48 @@ def test_busy_robot_503_is_retried() -> None:
     run(body())
 
 
-def test_unreachable_robot_fails_actions_then_the_bridge_recovers() -> None:
+def test_an_unreachable_robot_fails_the_script_up_front_then_the_bridge_recovers() -> None:
     async def body() -> None:
         port = free_port()
         async with misty(port=port, start_sim=False) as rig:
             s = script(Action("LookInDirection", ("left",)), Action("SayText", ("Hello?",)))
             assert await rig.run(s) == "failed"
-            errors = [e.error for e in rig.actions() if e.status == "failed"]
-            assert "POST head: Misty unreachable at" in errors[0] and "after 3 tries" in errors[0]
-            assert "no event stream" in errors[1]
-            # the robot comes up: the event stream reconnects and the same bridge carries on
+            final = [e for e in rig.events if isinstance(e, ScriptEvent)][-1]
+            assert final.error.startswith("not started: no event stream at ws://127.0.0.1:")
+            assert not rig.actions()  # nothing was sent, so nothing ran half
+            with pytest.raises(MistyError, match=r"POST head: Misty unreachable at .* after 3 tries"):
+                await rig.client.call("head", {"Pitch": 0, "Duration": 1})
+            # the robot comes up: the same bridge carries on
             running = await server.start(rig.sim, port=port)
             try:
                 await asyncio.wait_for(rig.client.subscribed.wait(), 3)
                 assert await rig.run(script(*s.actionList, id="s2")) == "finished"
+            finally:
+                await running.close()
+
+    run(body())
+
+
+def test_a_behaviour_sent_as_misty_comes_back_waits_for_its_event_stream() -> None:
+    """Misty restarted: HTTP answers at once, the event stream comes back only after its backoff. The
+    behaviour sent at that moment ran half (its LookInDirection, not its SayText)."""
+
+    async def body() -> None:
+        port = free_port()
+        running = await server.start(MistySim(scale=0.05), port=port)
+        async with misty(port=port, start_sim=False, retry=Retry(attempts=3)) as rig:  # the default backoff
+            await asyncio.wait_for(rig.client.subscribed.wait(), 3)
+            await running.close()  # the robot goes away for a while: the stream's backoff grows
+            await rig.until(lambda: not rig.client.subscribed.is_set())
+            await asyncio.sleep(3.5)
+            running = await server.start(rig.sim, port=port)
+            try:
+                loop = asyncio.get_running_loop()
+                back = loop.time()
+                s = script(Action("LookInDirection", ("left",)), Action("SayText", ("Hello again.",)))
+                assert await rig.run(s) == "finished"
+                assert rig.client.subscribed.is_set()
+                assert loop.time() - back < 1.5  # within the stream's 1 s cap, not its old 5 s
             finally:
                 await running.close()
 

@@ -17,6 +17,7 @@ from shared.script_runner import (
     Done,
     Driver,
     DriverError,
+    Interrupted,
     LoopClock,
     ManualClock,
     ScriptRunner,
@@ -412,6 +413,146 @@ def test_a_completion_that_never_comes_fails_after_the_timeout() -> None:
     failed = [e for e in b.action_events() if e.status == "failed"]
     assert failed and "no completion reported within 10 s" in failed[0].error
     assert (10, "s1", "failed") in b.scripts()
+
+
+class TimedDriver(FakeDriver):
+    """The fake robot that says how long each action takes (``expected_seconds``), can be not ready,
+    and whose speech someone else can stop (``abort``)."""
+
+    def __init__(self, clock: ManualClock, actions: frozenset[str] | None = None) -> None:
+        super().__init__(clock, actions)
+        self.not_ready = ""  # why ready() fails; "" ready
+        self.ready_after = 0.0  # seconds ready() takes
+        self.aborts: list[asyncio.Future[None]] = []
+
+    async def ready(self) -> None:
+        self.calls.append((round(self.clock.time(), 3), "ready"))
+        await self.clock.sleep(self.ready_after)
+        if self.not_ready:
+            raise DriverError(self.not_ready)
+
+    def expected_seconds(self, call: Action) -> float | None:
+        if call.name == "SayText":
+            return WORD_S * len(str(call.args[0]).split())
+        return MOTION_S
+
+    async def say_text(self, text: str) -> Done:
+        heard = await super().say_text(text)
+        aborted: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self.aborts.append(aborted)
+
+        async def either() -> None:
+            speech = asyncio.ensure_future(heard)
+            await asyncio.wait({speech, aborted}, return_when=asyncio.FIRST_COMPLETED)
+            if aborted.done():
+                speech.cancel()
+                aborted.result()
+            else:
+                await speech
+
+        return either()
+
+    def abort_speech(self) -> None:
+        for aborted in self.aborts:
+            if not aborted.done():
+                aborted.set_exception(Interrupted("speech stopped on the robot"))
+
+
+def timed_run(test: Callable[[Bench], Coroutine[Any, Any, None]], **kw: Any) -> Bench:
+    async def main() -> Bench:
+        bench = Bench(**kw)
+        bench.driver = TimedDriver(bench.clock, kw.get("actions"))
+        bench.runner.driver = bench.driver
+        worker = asyncio.create_task(bench.runner.run())
+        try:
+            await test(bench)
+        finally:
+            await bench.runner.close()
+            await asyncio.wait_for(worker, 2)
+        return bench
+
+    return asyncio.run(main())
+
+
+def test_speech_stopped_by_someone_else_is_interrupted_not_failed() -> None:
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say("a b c d e f g h"), LOOK, id="s1"))
+        await b.clock.advance(0.2)
+        b.driver.abort_speech()  # type: ignore[attr-defined]
+        await b.clock.advance(2)
+
+    b = timed_run(body)
+    say_events = [e for e in b.action_events() if e.index == 0]
+    assert [e.status for e in say_events] == ["started", "failed"]
+    assert say_events[-1].error == "interrupted: speech stopped on the robot"
+    assert (1, "completed") in [(i, s) for _, i, s in b.actions()]  # the rest of the script went on
+    final = [e for _, e in b.events if isinstance(e, ScriptEvent)][-1]
+    assert (final.status, final.error) == ("interrupted", "")
+    assert "stop_speech" not in [c for _, c in b.driver.calls]  # nobody here stopped it
+
+
+def test_a_script_does_not_start_on_a_robot_that_is_not_ready() -> None:
+    async def body(b: Bench) -> None:
+        b.driver.not_ready = "no event stream at ws://robot/pubsub within 3 s"  # type: ignore[attr-defined]
+        b.runner.submit(script(LOOK, say("hello"), id="s1"))
+        await b.clock.advance(1)
+        b.driver.not_ready = ""  # type: ignore[attr-defined]
+        b.runner.submit(script(LOOK, id="s2"))
+        await b.clock.advance(1)
+
+    b = timed_run(body)
+    assert [c for _, c in b.driver.calls] == ["ready", "ready", "look_in_direction(left)"]
+    s1 = [e for _, e in b.events if isinstance(e, ScriptEvent) and e.script_id == "s1"]
+    assert [e.status for e in s1] == ["accepted", "started", "failed"]
+    assert s1[-1].error == "not started: no event stream at ws://robot/pubsub within 3 s"
+    assert not [e for e in b.action_events() if e.script_id == "s1"]  # not one action sent or reported
+    assert b.scripts()[-1][1:] == ("s2", "finished")
+
+
+def test_readiness_is_waited_for_within_its_bound() -> None:
+    async def body(b: Bench) -> None:
+        b.driver.ready_after = 1.0  # type: ignore[attr-defined]
+        b.runner.submit(script(LOOK, id="s1"))
+        await b.clock.advance(3)
+        b.driver.ready_after = 10.0  # type: ignore[attr-defined]
+        b.runner.submit(script(LOOK, id="s2"))
+        await b.clock.advance(10)
+
+    b = timed_run(body, ready_timeout=2.0)
+    assert (1.0, 0, "started") in b.actions()  # the script's clock starts once the robot is ready
+    assert ("s1", "finished") in [(i, s) for _, i, s in b.scripts()]
+    failed = [e for _, e in b.events if isinstance(e, ScriptEvent) and e.status == "failed"]
+    assert [(e.script_id, e.error) for e in failed] == [("s2", "not started: fake was not ready within 2 s")]
+
+
+def test_each_action_is_awaited_as_long_as_it_takes_and_stopped_when_overdue() -> None:
+    long = " ".join(["word"] * 1000)  # 100 s of speech at the fake's rate: longer than action_timeout
+
+    async def body(b: Bench) -> None:
+        b.runner.submit(script(say(long), id="s1"))
+        await b.clock.advance(101)
+        b.driver.hang.add("look_in_direction")
+        b.runner.submit(script(LOOK, id="s2"))
+        await b.clock.advance(5)
+
+    b = timed_run(body, action_timeout=60)
+    assert ("s1", "finished") in [(i, s) for _, i, s in b.scripts()]
+    assert b.runner.completion_bound(LOOK) == pytest.approx(MOTION_S * 1.5 + 2.0)
+    overdue = [e for e in b.action_events() if e.script_id == "s2" and e.status == "failed"]
+    assert overdue[0].error == "LookInDirection: no completion reported within 2.75 s; stopped"
+    assert [c for t, c in b.driver.calls if c == "stop_motion" and 103 < t < 104.5]  # stopped on time
+    assert ("s2", "failed") in [(i, s) for _, i, s in b.scripts()]
+
+
+def test_overdue_speech_is_stopped_with_the_speech_stop() -> None:
+    async def body(b: Bench) -> None:
+        b.driver.hang.add("say_text")
+        b.runner.submit(script(say("a b c d"), id="s1"))
+        await b.clock.advance(5)
+
+    b = timed_run(body)
+    assert [c for _, c in b.driver.calls] == ["ready", "say_text(a b c d)", "stop_speech"]
+    assert b.driver.calls[-1][0] == pytest.approx(0.4 * 1.5 + 2.0)
 
 
 def test_speech_that_fails_to_send_does_not_block_later_speech() -> None:

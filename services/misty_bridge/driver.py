@@ -4,17 +4,26 @@ Each action method maps the action (``mapping.py``, pure), sends Misty's REST ca
 completion: speech on ``TextToSpeechComplete``, a motion after its ``Duration`` (Misty has no
 motion-complete event), the eyes once Misty took the image. ``stop_speech`` is ``tts/stop``,
 ``stop_motion`` is ``halt``.
+
+A script starts only once the event stream is up (:meth:`MistyDriver.ready`, within ``READY_TIMEOUT``):
+after a restart Misty answers HTTP at once, and a script started then would run its motions and fail
+its speech. Each action's completion bound (:meth:`MistyDriver.expected_seconds`) is its ``Duration``
+for a motion and its length at ``mapping.SPEECH_CHARS_PER_SECOND`` for speech.
 """
 
 from __future__ import annotations
 
 import asyncio
 from collections.abc import Awaitable, Callable, Mapping
+from typing import Final
 
 from services.misty_bridge.client import MistyClient
-from services.misty_bridge.mapping import ArmsPose, HeadPose, Timing, eyes, look, point, tilt
+from services.misty_bridge.mapping import ArmsPose, HeadPose, Timing, eyes, look, point, speech_seconds, tilt
+from shared.messages import Action
 from shared.robot_limits import Limits
 from shared.script_runner import Done, Substitution, done_now
+
+READY_TIMEOUT: Final = 3.0  # for the event stream before a script starts (it reconnects within 1 s)
 
 
 class MistyDriver:
@@ -41,6 +50,21 @@ class MistyDriver:
     @property
     def limits(self) -> Limits:
         return self.client.limits
+
+    async def ready(self) -> None:
+        """Return once Misty's event stream is up (reconnecting it now if need be); MistyError if not
+        within ``READY_TIMEOUT``."""
+        await self.client.wait_stream(READY_TIMEOUT)
+
+    def expected_seconds(self, call: Action) -> float | None:
+        """How long ``call`` takes on Misty once taken: its Duration, or its speech's length."""
+        if call.name == "SayText":
+            return speech_seconds(str(call.args[0]))
+        return {
+            "LookInDirection": self.timing.look,
+            "TiltHead": self.timing.tilt,
+            "PointAt": self.timing.point,
+        }.get(call.name, 0.0)
 
     async def say_text(self, text: str) -> Done:
         return await self.client.speak(text)

@@ -24,6 +24,7 @@ the head still moves takes over from it on the robot; each still reports ``compl
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, replace
 from typing import Final
 
@@ -63,6 +64,16 @@ EYES: Final = {
     "looking": "e_ApprehensionConcerned.jpg",
     "default": "e_DefaultContent.jpg",
 }
+
+
+# Misty's speaking rate, for an utterance's expected length (its completion bound, not its timing):
+# about 150 words a minute; slower than measured speech, so that the bound errs long (verify on hardware)
+SPEECH_CHARS_PER_SECOND: Final = 12.0
+
+
+def speech_seconds(text: str) -> float:
+    """How long Misty takes to say ``text`` (SSML tags take no time), at ``SPEECH_CHARS_PER_SECOND``."""
+    return len(re.sub(r"<[^>]*>", "", text)) / SPEECH_CHARS_PER_SECOND
 
 
 @dataclass(frozen=True, slots=True)

@@ -20,14 +20,16 @@ This module speaks only that protocol: no ``reachy_mini`` import.
 - State: :meth:`state` (``GET /api/state/full``), the pose the robot reports, in degrees;
   :meth:`set_target` (``POST /api/move/set_target``) sets a pose at once when no move runs.
 
-A call that could not be sent (refused, connect timeout) is tried again with backoff, ``attempts`` times
-in all; any other failure is a :class:`ReachyError` naming the call and the daemon's answer.
+The lifecycle (the HTTP session, the event WebSocket kept connected and reconnected at once when the
+daemon answers again) is the shared one of ``shared/robot_http.py``: a call that could not be sent
+(refused, connect timeout) is tried again with backoff, ``attempts`` times in all; one whose answer was
+lost is never sent again (:class:`ReachyAnswerLost`: it may have run); any other failure is a
+:class:`ReachyError` naming the call and the daemon's answer.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -37,9 +39,11 @@ import aiohttp
 
 from services.reachy_bridge.mapping import Pose
 from shared import logs
-from shared.backoff import Backoff
+from shared.robot_http import AnswerLost, Reply, Retry, RobotCallError, RobotHttpClient
 from shared.robot_limits import Limits, Range
-from shared.script_runner import DriverError, Interrupted
+from shared.script_runner import Interrupted
+
+__all__ = ["LIMITS", "Move", "ReachyAnswerLost", "ReachyClient", "ReachyError", "ReachyUnreachable", "Retry"]
 
 log = logs.get_logger("reachy_bridge.client")
 
@@ -66,25 +70,20 @@ LIMITS: Final = Limits(
         "volume": Range(0, 100, "%"),
     }
 )
-NOT_SENT: Final = (aiohttp.ClientConnectorError, aiohttp.ConnectionTimeoutError)
 MOVE_EVENTS: Final = "/api/move/ws/updates"
 EARLY_KEPT: Final = 64  # events of moves whose uuid is not known yet (a reply still on its way)
 
 
-class ReachyError(DriverError):
+class ReachyError(RobotCallError):
     """The daemon refused or failed a call; the text names the call and the daemon's error."""
 
 
 class ReachyUnreachable(ReachyError):
-    """The daemon could not be reached for a call, however often it was tried."""
+    """The daemon could not be reached for a call, however often it was tried (it never got it)."""
 
 
-@dataclass(frozen=True, slots=True)
-class Retry:
-    """How often to try a call that could not be sent (``attempts``) and how long to wait between."""
-
-    attempts: int = 3
-    backoff: Backoff = Backoff()
+class ReachyAnswerLost(ReachyError, AnswerLost):
+    """A call reached the daemon (or may have) but its answer was lost: not sent again."""
 
 
 @dataclass(eq=False, slots=True)
@@ -98,8 +97,14 @@ class Move:
     done: asyncio.Future[None] = field(default_factory=lambda: asyncio.get_running_loop().create_future())
 
 
-class ReachyClient:
+class ReachyClient(RobotHttpClient):
     """The daemon at ``url`` (``http://<host>:8000``); use ``async with`` or :meth:`start` / :meth:`close`."""
+
+    robot_title = "the Reachy Mini daemon"
+    events_path = MOVE_EVENTS
+    error = ReachyError
+    unreachable = ReachyUnreachable
+    answer_lost = ReachyAnswerLost
 
     def __init__(
         self,
@@ -109,43 +114,15 @@ class ReachyClient:
         timeout: float = 5.0,
         retry: Retry = Retry(),  # noqa: B008 - frozen
     ) -> None:
-        self.url = url.rstrip("/")
-        self.limits, self.timeout, self.retry = limits, timeout, retry
-        self.listening = asyncio.Event()  # the move-event stream is up
+        super().__init__(url, timeout=timeout, retry=retry)
+        self.limits = limits
         self._moves: dict[str, Move] = {}
         self._early: dict[str, list[Mapping[str, Any]]] = {}
-        self._http: aiohttp.ClientSession | None = None
-        self._events: asyncio.Task[None] | None = None
-        self._closing = False
 
     @property
-    def events_url(self) -> str:
-        scheme, rest = self.url.split("://", 1)
-        return f"{'wss' if scheme == 'https' else 'ws'}://{rest}{MOVE_EVENTS}"
-
-    async def __aenter__(self) -> ReachyClient:
-        await self.start()
-        return self
-
-    async def __aexit__(self, *_: object) -> None:
-        await self.close()
-
-    async def start(self) -> None:
-        """Open the HTTP client and start keeping the move-event stream connected (in the background)."""
-        timeout = aiohttp.ClientTimeout(
-            total=None, connect=self.timeout, sock_connect=self.timeout, sock_read=self.timeout
-        )
-        self._http = aiohttp.ClientSession(timeout=timeout)
-        self._events = asyncio.get_running_loop().create_task(self._keep_events())
-
-    async def close(self) -> None:
-        self._closing = True
-        if self._events is not None:
-            self._events.cancel()
-            await asyncio.gather(self._events, return_exceptions=True)
-        self._fail_moves("the client closed")
-        if self._http is not None:
-            await self._http.close()
+    def listening(self) -> asyncio.Event:
+        """The move-event stream is up (:attr:`stream_up`)."""
+        return self.stream_up
 
     # ---- moves -------------------------------------------------------------------------------------
     def clamp(self, pose: Pose) -> Pose:
@@ -262,66 +239,19 @@ class ReachyClient:
     ) -> Any:
         """``method path`` with a JSON ``body`` (or a multipart ``form``); the decoded reply, or
         :class:`ReachyError` (see the module docstring)."""
-        if self._http is None:
-            raise ReachyError(f"{method} {path}: the client is not started")
-        last = ""
-        for attempt in range(1, self.retry.attempts + 1):
-            try:
-                kwargs: dict[str, Any] = {"params": params}
-                if form is not None:
-                    kwargs["data"] = form
-                elif body is not None or method == "POST":
-                    kwargs["json"] = dict(body or {})
-                async with self._http.request(method, self.url + path, **kwargs) as response:
-                    status, reply = response.status, await response.read()
-            except NOT_SENT as err:
-                last = _transport(err)
-            except (aiohttp.ClientError, TimeoutError) as err:  # it may have reached the daemon: not repeated
-                raise ReachyError(f"{method} {path}: {_transport(err)}") from None
-            else:
-                return _result(method, path, status, reply)
-            log.warning("reachy call not sent; retrying", path=path, attempt=attempt, error=last)
-            if attempt < self.retry.attempts:
-                await asyncio.sleep(self.retry.backoff.delay(attempt))
-        raise ReachyUnreachable(
-            f"{method} {path}: the Reachy Mini daemon is unreachable at {self.url} "
-            f"after {self.retry.attempts} tries: {last}"
-        )
+        kwargs: dict[str, Any] = {"params": params}
+        if form is not None:
+            kwargs["data"] = form
+        elif body is not None or method == "POST":
+            kwargs["json"] = dict(body or {})
+        return _result(method, path, await self.request(method, path, **kwargs))
 
     # ---- events ------------------------------------------------------------------------------------
     async def _wait_listening(self, call: str) -> None:
         try:
-            await asyncio.wait_for(self.listening.wait(), self.timeout)
-        except TimeoutError:
-            raise ReachyError(
-                f"{call}: no move-event stream at {self.events_url}, so no way to know when a move ends"
-            ) from None
-
-    async def _keep_events(self) -> None:
-        """Keep one event stream, reconnecting with backoff whenever it drops."""
-        attempt = 0
-        timeout = aiohttp.ClientTimeout(total=None, connect=self.timeout, sock_connect=self.timeout)
-        async with aiohttp.ClientSession(timeout=timeout) as session:
-            while not self._closing:
-                try:
-                    async with session.ws_connect(
-                        self.events_url,
-                        heartbeat=10,
-                        timeout=aiohttp.ClientWSTimeout(ws_receive=None, ws_close=self.timeout),
-                    ) as ws:
-                        self.listening.set()
-                        attempt = 0
-                        log.info("reachy move events connected", url=self.events_url)
-                        async for msg in ws:
-                            if msg.type == aiohttp.WSMsgType.TEXT:
-                                self._deliver(msg.json())
-                except (aiohttp.ClientError, OSError, TimeoutError, ValueError) as err:
-                    log.warning("reachy move events down; reconnecting", url=self.events_url, error=repr(err))
-                finally:
-                    self.listening.clear()
-                    self._fail_moves("the move-event stream dropped before the move ended")
-                attempt += 1
-                await asyncio.sleep(self.retry.backoff.delay(min(attempt, 16)))
+            await self.wait_stream(self.timeout)
+        except ReachyError as err:
+            raise ReachyError(f"{call}: {err}") from None
 
     def _deliver(self, event: Any) -> None:
         if not isinstance(event, dict) or "uuid" not in event:
@@ -353,7 +283,7 @@ class ReachyClient:
                 move.done, ReachyError(f"move {move.uuid} failed: {event.get('details') or 'no details'}")
             )
 
-    def _fail_moves(self, why: str) -> None:
+    def _on_stream_down(self, why: str) -> None:
         moves, self._moves = self._moves, {}
         for move in moves.values():
             _settle(move.started, ReachyError(why))
@@ -406,19 +336,12 @@ def _settle(future: asyncio.Future[None], error: BaseException | None = None) ->
         future.set_exception(error)
 
 
-def _result(method: str, path: str, status: int, reply: bytes) -> Any:
-    try:
-        body = json.loads(reply) if reply else None
-    except ValueError:
-        body = None
-    if 200 <= status < 300:
+def _result(method: str, path: str, reply: Reply) -> Any:
+    body = reply.json()
+    if 200 <= reply.status < 300:
         return body
-    detail = body.get("detail") if isinstance(body, dict) else reply[:200].decode("utf-8", "replace")
-    raise ReachyError(f"{method} {path}: HTTP {status} ({detail or 'no detail'})")
-
-
-def _transport(err: BaseException) -> str:
-    return f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
+    detail = body.get("detail") if isinstance(body, dict) else reply.body[:200].decode("utf-8", "replace")
+    raise ReachyError(f"{method} {path}: HTTP {reply.status} ({detail or 'no detail'})")
 
 
 def _retrieve(future: asyncio.Future[None]) -> None:

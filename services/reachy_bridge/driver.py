@@ -18,7 +18,13 @@ the daemon's file system), else uploaded first (``sounds/upload``, which takes t
 after the sound's length (the daemon reports no end of sound).
 
 ``stop_speech`` is ``POST /api/media/stop_sound``; ``stop_motion`` stops every move the daemon runs.
-Actions cut short by either complete with :class:`~shared.script_runner.Interrupted`.
+Actions cut short by either complete with :class:`~shared.script_runner.Interrupted`; so does a move
+that someone else stopped (the daemon reports ``move_cancelled``: the runner says ``interrupted``).
+Speech stopped by someone else cannot be told: the daemon reports nothing about a sound once it plays.
+
+A script starts only once the move-event stream is up (:meth:`ReachyDriver.ready`); each action's
+completion bound (:meth:`ReachyDriver.expected_seconds`) is its move's duration, or its sound's
+length (estimated from the text at ``speech.WORDS_PER_MINUTE`` before the sound is made).
 
 ``PointAt`` and ``SetEyes`` are done by the robot's own means, not by its arms or eyes (it has neither):
 they are reported as substitutions (``mapping.POINT_DESCRIPTION``, ``mapping.EYES_DESCRIPTION``) whose
@@ -53,6 +59,7 @@ SUBSTITUTIONS: Final = {
     "SetEyes": Substitution(mapping.EYES_DESCRIPTION, mapping.by_own_means),
 }
 START_TIMEOUT: Final = 5.0  # for the daemon's move_started after it took the goto
+READY_TIMEOUT: Final = 3.0  # for the move-event stream before a script starts
 SOUNDS_KEPT: Final = 256  # uploaded sounds remembered (text → the daemon's file), least recent dropped
 
 Sleep = Callable[[float], Awaitable[None]]
@@ -88,8 +95,10 @@ class ReachyDriver:
         sleep: Sleep = asyncio.sleep,
         *,
         upload: bool | None = None,
+        speech_scale: float = 1.0,
     ) -> None:
         self.client, self.timing, self.sleep = client, timing or Timing(), sleep
+        self.speech_scale = speech_scale  # what ``sleep`` times a sound's length by (a faster simulation)
         if upload is None:  # a daemon on this computer can play a file by its path: no upload to wait for
             upload = urlsplit(client.url).hostname not in LOCAL_HOSTS
         self.sounds_here = None if upload else Path(tempfile.mkdtemp(prefix="sar-reachy-sounds-"))
@@ -113,6 +122,29 @@ class ReachyDriver:
     @property
     def substitutions(self) -> Mapping[str, Substitution]:
         return SUBSTITUTIONS
+
+    async def ready(self) -> None:
+        """Return once the move-event stream is up (reconnecting it now if need be); ReachyError if not
+        within ``READY_TIMEOUT``."""
+        await self.client.wait_stream(READY_TIMEOUT)
+
+    def expected_seconds(self, call: Action) -> float | None:
+        """How long ``call`` takes once the daemon took it: its move's duration, or its sound's length."""
+        if call.name == "SayText":
+            text = str(call.args[0])
+            sound = self._sounds.get(text)
+            if sound is not None and sound.done() and sound.exception() is None:
+                return self._scaled_seconds(sound.result().seconds)
+            return self._scaled_seconds(speech.estimated_seconds(text))
+        return {
+            "LookInDirection": self.timing.look,
+            "TiltHead": self.timing.tilt,
+            "PointAt": self.timing.point,
+            "SetEyes": self.timing.eyes,
+        }.get(call.name, 0.0)
+
+    def _scaled_seconds(self, seconds: float) -> float:
+        return seconds * self.speech_scale
 
     # ---- actions -----------------------------------------------------------------------------------
     async def look_in_direction(self, direction: str) -> Done:

@@ -84,7 +84,10 @@ class ReachyConnection:
         else:
             scale = o.bridge.sim_scale
             driver = ReachyDriver(
-                self.client, o.timing.scaled(scale), sleep=lambda seconds: asyncio.sleep(seconds * scale)
+                self.client,
+                o.timing.scaled(scale),
+                sleep=lambda seconds: asyncio.sleep(seconds * scale),
+                speech_scale=scale,
             )
         await driver.load()
         return driver

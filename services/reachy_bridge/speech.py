@@ -48,6 +48,12 @@ class Speech:
     name: str
 
 
+def estimated_seconds(text: str) -> float:
+    """How long ``text`` takes to say at ``WORDS_PER_MINUTE``, before it is synthesised (a bound's
+    estimate: eSpeak NG's own length comes with the sound)."""
+    return len(clean(text).split()) * 60 / WORDS_PER_MINUTE
+
+
 def clean(text: str) -> str:
     """``text`` as plain words on one line."""
     return " ".join(text.split())

@@ -19,6 +19,11 @@ For tests and the console, under ``/sim/``:
 - ``POST /sim/faults`` ``{"path": "head", "status": 500, "delay": 0.0, "times": 1}``: the next ``times``
   calls to ``path`` (``*``: any) wait ``delay`` s, then fail with ``status`` (0: answer normally);
   ``DELETE /sim/faults`` clears them. ``POST /sim/disconnect`` closes every WebSocket.
+- ``POST /sim/freeze`` ``{"seconds": 5}``: the robot hangs that long, as a busy or stuck Misty does:
+  calls that come meanwhile (and new WebSockets) wait, then run in the order they came; events are
+  held and sent after. Speech that was playing goes on (its end's event waits too).
+- ``POST /sim/speech/abort``: speech stopped on the robot by someone else (its app, a skill): the
+  utterance playing and those queued end with ``Interrupted: true``, as ``tts/stop`` would.
 """
 
 from __future__ import annotations
@@ -255,6 +260,7 @@ class MistySim:
         self.speech = Speech(self)
         self.sockets: set[_Socket] = set()
         self._t0: float | None = None
+        self._thawed: asyncio.Event | None = None  # set while not frozen (made on the loop)
         self.app = web.Application()
         self.app.add_routes(
             [
@@ -266,6 +272,8 @@ class MistySim:
                 web.post("/sim/faults", self._add_fault),
                 web.delete("/sim/faults", self._clear_faults),
                 web.post("/sim/disconnect", self._disconnect),
+                web.post("/sim/freeze", self._freeze),
+                web.post("/sim/speech/abort", self._abort_speech),
             ]
         )
         self.app.on_shutdown.append(self._on_shutdown)
@@ -276,13 +284,37 @@ class MistySim:
             self._t0 = loop.time()
         return round(loop.time() - self._t0, 4)
 
+    # ---- freezing --------------------------------------------------------------------------------
+    def _thaw_event(self) -> asyncio.Event:
+        if self._thawed is None:
+            self._thawed = asyncio.Event()
+            self._thawed.set()
+        return self._thawed
+
+    async def unfrozen(self) -> None:
+        """Return once the robot is not frozen (at once if it is not)."""
+        await self._thaw_event().wait()
+
+    def freeze(self, seconds: float) -> None:
+        """Hang the robot for ``seconds`` (see the module docstring)."""
+        thawed = self._thaw_event()
+        thawed.clear()
+        asyncio.get_running_loop().call_later(seconds, thawed.set)
+
     # ---- REST ------------------------------------------------------------------------------------
     async def _api(self, request: web.Request) -> web.Response:
         path = request.match_info["path"].strip("/").lower()
+        try:
+            body: Any = await _body(request)  # taken in full, even by a frozen robot
+        except ApiError as err:
+            body = err
+        await self.unfrozen()  # a call that came while frozen runs now, whether its caller waited or not
         call = Call(next(self._seq), self.now(), request.method, path, None)
         self.calls.append(call)
         try:
-            call.body = await _body(request)
+            if isinstance(body, ApiError):
+                raise body
+            call.body = body
             await self._inject_fault(path)
             result = self._perform(request.method, path, Args(call.body))
         except ApiError as err:
@@ -321,9 +353,15 @@ class MistySim:
             for name, kind in socket.subscriptions.items():
                 if kind == event_type and not socket.ws.closed:
                     data = json.dumps({"eventName": name, "message": message})
-                    asyncio.get_running_loop().create_task(_send(socket.ws, data))
+                    asyncio.get_running_loop().create_task(self._send(socket.ws, data))
+
+    async def _send(self, ws: web.WebSocketResponse, data: str) -> None:
+        await self.unfrozen()
+        with contextlib.suppress(ConnectionError, RuntimeError):  # closed meanwhile: lost, as on Misty
+            await ws.send_str(data)
 
     async def _pubsub(self, request: web.Request) -> web.WebSocketResponse:
+        await self.unfrozen()
         ws = web.WebSocketResponse()
         await ws.prepare(request)
         socket = _Socket(ws)
@@ -382,15 +420,19 @@ class MistySim:
             await socket.ws.close()
         return web.json_response({"closed": True})
 
+    async def _freeze(self, request: web.Request) -> web.Response:
+        seconds = float((await request.json()).get("seconds", 0))
+        self.freeze(seconds)
+        return web.json_response({"frozen": seconds})
+
+    async def _abort_speech(self, _: web.Request) -> web.Response:
+        self.speech.stop()
+        return web.json_response({"aborted": True})
+
     async def _on_shutdown(self, _: web.Application) -> None:
         self.speech.stop()
         for socket in list(self.sockets):
             await socket.ws.close()
-
-
-async def _send(ws: web.WebSocketResponse, data: str) -> None:
-    with contextlib.suppress(ConnectionError, RuntimeError):  # closed meanwhile: lost, as on Misty
-        await ws.send_str(data)
 
 
 async def _body(request: web.Request) -> dict[str, Any]:
