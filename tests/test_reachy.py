@@ -12,6 +12,7 @@ import asyncio
 import itertools
 import json
 import math
+import socket
 import subprocess
 import sys
 import time
@@ -51,7 +52,7 @@ ONTOLOGY = onto.load()
 DRIVEN = driven(ONTOLOGY)
 SCALE = 0.2
 TIMING = Timing().scaled(SCALE)
-TERMINAL = ("finished", "failed", "cancelled", "preempted")
+TERMINAL = ("finished", "failed", "cancelled", "preempted", "interrupted")
 LANDED_DEG = 0.5  # how close the reported pose must be to the command (the daemon's own IK and FK)
 # The daemon reports its present pose a control period or two after it set the target (measured: up to 5°
 # off right at move_completed, within 0.3° 20 ms later, settled by 50 ms, on the busy two-core machine).
@@ -378,6 +379,50 @@ def test_a_higher_priority_script_preempts_the_running_one(daemon: Daemon) -> No
             assert await run.until(low.id) == "preempted"
             assert await run.until(high.id) == "finished"
             assert_landed(await settled(run.runner.driver.client), replace(Pose(), pitch=20))  # type: ignore[attr-defined]
+
+    asyncio.run(main())
+
+
+def test_a_move_stopped_on_the_daemon_by_someone_else_is_interrupted(daemon: Daemon) -> None:
+    async def main() -> None:
+        async with running(daemon) as run:
+            run.runner.driver.timing = Timing(look=3.0)  # type: ignore[attr-defined]
+            s = script(Action("LookInDirection", ("upperLeft",)), Action("SayText", ("Still here.",)))
+            run.runner.submit(s)
+            client = run.runner.driver.client  # type: ignore[attr-defined]
+            deadline = time.monotonic() + 10
+            while not await client.running():
+                assert time.monotonic() < deadline, run.events
+                await asyncio.sleep(0.01)
+            moving = await client.running()
+            async with httpx.AsyncClient() as http:  # another program on the robot stops the move
+                await http.post(f"{daemon.url}/api/move/stop", json={"uuid": moving[0]})
+            assert await run.until(s.id) == "interrupted"
+            looked = [e for e in run.actions(s.id) if e.index == 0]
+            assert looked[-1].status == "failed" and looked[-1].error.startswith("interrupted: ")
+            assert [e.status for e in run.actions(s.id) if e.index == 1][-1] == "completed"
+
+    asyncio.run(main())
+
+
+def test_a_script_for_a_daemon_without_its_event_stream_fails_up_front() -> None:
+    async def main() -> None:
+        with socket.socket() as free:
+            free.bind(("127.0.0.1", 0))
+            url = f"http://127.0.0.1:{free.getsockname()[1]}"
+        async with ReachyClient(url, timeout=0.5) as client:
+            run = Run(ReachyDriver(client, TIMING))
+            task = asyncio.get_running_loop().create_task(run.runner.run())
+            try:
+                s = script(Action("LookInDirection", ("left",)), Action("SayText", ("Hello?",)))
+                run.runner.submit(s)
+                assert await run.until(s.id, 10) == "failed"
+                final = [e for e in run.events if isinstance(e, ScriptEvent)][-1]
+                assert final.error.startswith(f"not started: no event stream at ws://{url[7:]}/api/move/ws")
+                assert not run.actions(s.id)
+            finally:
+                await run.runner.close()
+                await task
 
     asyncio.run(main())
 
