@@ -38,7 +38,7 @@ Events (``shared.messages``), all passed to ``emit``
   because the queue is full gets ``failed`` with ``error`` "overloaded: dropped, …"; a second script with
   the id of one accepted before (of the last ``IDS_REMEMBERED``) gets ``refused`` alone, not ``accepted``.
 - action: ``started`` (the robot took the command), then ``completed``; ``failed`` with the robot's error
-  (or a bad argument, or no completion within ``action_timeout``); ``skipped`` with a reason (an action
+  (or a bad argument, or no completion within its bound, or ``interrupted: …``); ``skipped`` with a reason (an action
   the robot cannot do and has no substitute for); ``substituted`` with what is done instead, then
   ``started``/``completed`` of the substitute. Once a script is cancelled or preempted its actions report
   nothing more: the script event is the last word on it.
