@@ -113,8 +113,10 @@ async def misty(
     timeout: float = 1.0,
     retry: Retry | None = None,
     limits: Limits = MISTY_LIMITS,
+    chars_per_second: float = server.CHARS_PER_SECOND,
+    action_timeout: float = 5,
 ) -> AsyncIterator[Rig]:
-    sim = MistySim(scale=0.05)
+    sim = MistySim(scale=0.05, chars_per_second=chars_per_second)
     running = await server.start(sim, port=port) if start_sim else None
     url = running.url if running else f"http://127.0.0.1:{port}"
     retry = retry or Retry(attempts=3, backoff=Backoff(first=0.02, cap=0.1))
@@ -122,7 +124,11 @@ async def misty(
     await client.start()
     events: list[Event] = []
     runner = ScriptRunner(
-        MistyDriver(client, FAST), robot="misty", origin=ORIGIN, emit=events.append, action_timeout=5
+        MistyDriver(client, FAST),
+        robot="misty",
+        origin=ORIGIN,
+        emit=events.append,
+        action_timeout=action_timeout,
     )
     worker = asyncio.create_task(runner.run())
     if running:
@@ -418,6 +424,34 @@ def test_misty_reporting_an_aborted_utterance_with_an_error_flag_is_interrupted(
             )
             with pytest.raises(Interrupted):
                 await done
+
+    run(body())
+
+
+def test_speech_longer_than_the_fixed_timeout_completes() -> None:
+    """Before, one bound for every action (60 s; 0.2 s here): longer speech was reported failed while
+    Misty went on talking. Its bound is now its length at Misty's rate."""
+
+    async def body() -> None:
+        async with misty(action_timeout=0.2) as rig:
+            text = (
+                "A sentence that takes Misty longer to say than the old fixed bound allowed."  # 0.25 s here
+            )
+            assert await rig.run(script(Action("SayText", (text,)))) == "finished"
+
+    run(body())
+
+
+def test_overdue_speech_is_stopped_on_misty() -> None:
+    async def body() -> None:
+        async with misty(
+            chars_per_second=0.01
+        ) as rig:  # "Hi there" lasts 40 s here: its event never comes in time
+            assert await rig.run(script(Action("SayText", ("Hi there",))), timeout=10) == "failed"
+            error = [e.error for e in rig.actions() if e.status == "failed"][0]
+            assert error == "SayText: no completion reported within 3 s; stopped"
+            assert [c["path"] for c in await rig.calls()] == ["tts/speak", "tts/stop"]
+            assert rig.sim.speech.current is None
 
     run(body())
 
