@@ -520,21 +520,34 @@ class ScriptRunner:
             await asyncio.gather(*run.tasks, return_exceptions=True)
 
     async def _not_ready(self) -> str:
-        """Why the robot cannot run a script now (the driver's ``ready``, bounded), or ``""``."""
+        """Why the robot cannot run a script now (the driver's ``ready``, bounded), or ``""``.
+
+        ``ready`` is awaited in this task, not in one of its own: a robot that is ready costs the
+        script's start no turn of the loop (which would shift its clock against the other robots')."""
         ready = getattr(self.driver, "ready", None)
         if ready is None:
             return ""
-        waiter = asyncio.ensure_future(ready())
-        timer = asyncio.ensure_future(self.clock.sleep(self.ready_timeout))
+        task = asyncio.current_task()
+        assert task is not None
+        expired = False
+
+        async def expire() -> None:
+            nonlocal expired
+            await self.clock.sleep(self.ready_timeout)
+            expired = True
+            task.cancel()
+
+        timer = asyncio.ensure_future(expire())
         try:
-            finished, _ = await asyncio.wait({waiter, timer}, return_when=asyncio.FIRST_COMPLETED)
-            if waiter not in finished:
-                return f"{self.robot} was not ready within {self.ready_timeout:g} s"
-            waiter.result()
+            await ready()
+        except asyncio.CancelledError:
+            if not expired:
+                raise
+            task.uncancel()  # the bound's own cancel; a cancel of the script meanwhile is in run.stop
+            return f"{self.robot} was not ready within {self.ready_timeout:g} s"
         except Exception as err:
             return _describe(err)
         finally:
-            waiter.cancel()
             timer.cancel()
         return ""
 
