@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import itertools
 import os
 import statistics
 import time
@@ -25,6 +26,7 @@ from shared.compare import Comparison, compare, simulated_robots
 from shared.robot_http import Reply, RobotHttpClient
 
 SCALE = 0.05
+LIMIT = 0.05  # issue 13: the robots start each action within 50 ms of one another
 timings: defaultdict[str, list[float]] = defaultdict(list)
 
 
@@ -83,7 +85,13 @@ async def measure(behaviours: int) -> None:
     print("| started after the earliest robot | n | p50 ms | p90 ms | max ms |\n|---|---|---|---|---|")
     for robot in names:
         print(_row(robot, late[robot]))
-    print(_row("largest start spread per behaviour", [_spread(c, names) for c in results]))
+    print("| largest start spread per behaviour | n | p50 ms | p90 ms | max ms |\n|---|---|---|---|---|")
+    for pair in itertools.combinations(names, 2):
+        spreads = [_spread(c, pair) for c in results]
+        over = sum(s > LIMIT for s in spreads)
+        print(_row(f"{' and '.join(pair)} ({over} over {LIMIT * 1000:g} ms)", spreads))
+    spreads = [_spread(c, names) for c in results]
+    print(_row(f"all ({sum(s > LIMIT for s in spreads)} over {LIMIT * 1000:g} ms)", spreads))
 
 
 def main() -> None:
