@@ -191,6 +191,7 @@ class RobotHttpClient:
         timeout = aiohttp.ClientTimeout(total=None, connect=self.timeout, sock_connect=self.timeout)
         async with aiohttp.ClientSession(timeout=timeout) as session:
             while not self._closing:
+                self._retry_now.clear()  # a wake-up from now on (even during this attempt) cuts the wait
                 try:
                     async with session.ws_connect(
                         self.events_url,
@@ -210,7 +211,6 @@ class RobotHttpClient:
                     self.stream_up.clear()
                     self._on_stream_down("the event stream dropped before the action ended")
                 attempt += 1
-                self._retry_now.clear()
                 with contextlib.suppress(TimeoutError):  # the backoff, cut short when the robot is back
                     await asyncio.wait_for(self._retry_now.wait(), self.stream_backoff.delay(attempt))
 

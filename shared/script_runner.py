@@ -28,7 +28,8 @@ Timing (``docs/architecture.md``, "Execution on robots"), the same on every robo
   …" and none of its actions is sent (a robot whose event stream is down would run half of it).
 - Each action's completion is awaited for as long as the action should take (the driver's
   ``expected_seconds(call)``: speech at the robot's rate, a motion's duration) times ``TIMEOUT_SLACK``
-  plus ``TIMEOUT_GRACE``, else ``action_timeout``; an action without completion by then is stopped on
+  plus ``timeout_grace`` (``TIMEOUT_GRACE``; on the runner's clock, so a faster simulation gives more), else
+  ``action_timeout``; an action without completion by then is stopped on
   the robot (``stop_speech`` for the voice, ``stop_motion`` for the rest) and ``failed``.
 
 Events (``shared.messages``), all passed to ``emit``
@@ -366,6 +367,7 @@ class ScriptRunner:
         queue_size: int = 8,
         action_timeout: float = 60.0,
         ready_timeout: float = READY_TIMEOUT,
+        timeout_grace: float = TIMEOUT_GRACE,
         clock: Clock | None = None,
     ) -> None:
         if not isinstance(driver.limits, Limits):
@@ -374,7 +376,7 @@ class ScriptRunner:
             raise ValueError("queue_size must be at least 1")
         self.driver, self.robot, self.origin, self.emit = driver, robot, origin, emit
         self.queue_size, self.action_timeout = queue_size, action_timeout
-        self.ready_timeout = ready_timeout
+        self.ready_timeout, self.timeout_grace = ready_timeout, timeout_grace
         self.clock: Clock = clock or LoopClock()
         ontology = ontology or onto.load()
         self._specs = _arg_specs(ontology)
@@ -664,7 +666,7 @@ class ScriptRunner:
         seconds = expected(call) if expected is not None else None
         if seconds is None:
             return self.action_timeout
-        return max(0.0, float(seconds)) * TIMEOUT_SLACK + TIMEOUT_GRACE
+        return max(0.0, float(seconds)) * TIMEOUT_SLACK + self.timeout_grace
 
     async def _bounded(self, done: Done, call: Action) -> None:
         """Await ``done``; if the robot reports nothing within :meth:`completion_bound`, stop the

@@ -393,7 +393,7 @@ def test_a_frozen_misty_runs_each_motion_once_and_never_speaks_late() -> None:
 
 def test_speech_stopped_on_misty_by_someone_else_is_interrupted() -> None:
     async def body() -> None:
-        async with misty() as rig:
+        async with misty(chars_per_second=1) as rig:  # 4 s of speech here: still playing when stopped
             long = "A sentence long enough to be stopped from Misty's own app while she says it."
             rig.runner.submit(script(Action("SayText", (long,)), Action("SetEyes", ("happy",))))
             await rig.until(lambda: rig.sim.speech.current is not None)
