@@ -20,17 +20,16 @@ Timing (``docs/architecture.md``, "Execution on robots"), the same on every robo
   Actions after it do not wait. Its ``started`` event comes when it is really spoken.
 - A script has ``finished`` when every action has completed as the robot reports it (speech on its TTS
   completion, motion after its duration); ``failed`` if any action failed (``error`` names each one);
-  ``interrupted`` if none failed but one was stopped on the robot by something outside the stack
-  (its Done raised :class:`Interrupted` while the runner had stopped nothing: someone stopped its
-  speech); that action's event is ``failed`` with an ``error`` that starts "interrupted:".
+  otherwise ``interrupted`` if the robot cut an action short that the stack did not stop (the driver's
+  :class:`Interrupted` while the script was neither cancelled nor preempted: someone else stopped it).
 - Readiness: a driver with ``ready()`` is asked before a script's first action is due; if it raises
   (or takes more than ``ready_timeout``), the script is ``failed`` up front with ``error`` "not started:
   …" and none of its actions is sent (a robot whose event stream is down would run half of it).
-- Each action's completion is awaited for as long as the action should take (the driver's
-  ``expected_seconds(call)``: speech at the robot's rate, a motion's duration) times ``TIMEOUT_SLACK``
-  plus ``timeout_grace`` (``TIMEOUT_GRACE``; on the runner's clock, so a faster simulation gives more), else
-  ``action_timeout``; an action without completion by then is stopped on
-  the robot (``stop_speech`` for the voice, ``stop_motion`` for the rest) and ``failed``.
+- Each action's completion is awaited for as long as the action may take (the driver's
+  ``time_limit(call)``, derived from the action: speech at the robot's rate, a motion's duration) plus
+  ``time_limit_grace`` (:data:`DRIVER_GRACE`, on the runner's clock), else for ``action_timeout``; an
+  action without completion by then is stopped on the robot (``stop_speech`` for the voice,
+  ``stop_motion`` for the rest) and ``failed``.
 
 Events (``shared.messages``), all passed to ``emit``
 ----------------------------------------------------
@@ -38,8 +37,9 @@ Events (``shared.messages``), all passed to ``emit``
   Cancel's id, or ``shutdown``) / ``preempted`` (``by`` the script that displaced it). A script dropped
   because the queue is full gets ``failed`` with ``error`` "overloaded: dropped, …"; a second script with
   the id of one accepted before (of the last ``IDS_REMEMBERED``) gets ``refused`` alone, not ``accepted``.
-- action: ``started`` (the robot took the command), then ``completed``; ``failed`` with the robot's error
-  (or a bad argument, or no completion within its bound, or ``interrupted: …``); ``skipped`` with a reason (an action
+- action: ``started`` (the robot took the command), then ``completed`` (or ``interrupted``, with the
+  robot's ``reason``, when something outside the stack cut it short); ``failed`` with the robot's error
+  (or a bad argument, or no completion within its bound); ``skipped`` with a reason (an action
   the robot cannot do and has no substitute for); ``substituted`` with what is done instead, then
   ``started``/``completed`` of the substitute. Once a script is cancelled or preempted its actions report
   nothing more: the script event is the last word on it.
@@ -73,8 +73,11 @@ vocabularies, plus ``stop_speech`` and ``stop_motion``; for the ontology's actio
 - ``left``/``right`` are the robot's own (its left arm, turning to its left), whatever the robot's API calls them.
 - Optionally, ``async ready()``: returns once the robot can run a script as a whole (its event stream
   up, say), or raises :class:`DriverError` saying why not; the runner bounds it (see Readiness).
-- Optionally, ``expected_seconds(call) -> float | None``: how long ``call`` should take on the robot
-  once taken (its completion bound, see above); None: unknown.
+- Optionally, ``time_limit(action) -> float | None``: how long the robot may take to complete ``action``
+  once started, derived from the action (speech length at the robot's rate, motion time; None: unknown).
+  A driver may stop the action on the robot itself at its limit and fail it; the runner waits that long
+  plus ``time_limit_grace`` (:data:`DRIVER_GRACE`) for the verdict, then stops it on the robot and
+  fails it (a long phrase is not failed at a fixed 60 s while the robot keeps talking).
 - A driver's calls are sent at most once once they may have reached the robot: one whose answer was
   lost raises :class:`DriverError` (never re-sent; ``shared/robot_http.py`` holds it for HTTP robots).
 - Optionally, ``prepare(actions)`` (not async; it must not block): the runner calls it with a script's
@@ -131,9 +134,7 @@ def driven(ontology: onto.Ontology | None = None) -> dict[str, onto.RobotAction]
 
 
 SHUTDOWN: Final = "shutdown"
-INTERRUPTED: Final = "interrupted"  # the prefix of an interrupted action's error
-TIMEOUT_SLACK: Final = 1.5  # an action's completion bound: its expected time times this, plus the grace
-TIMEOUT_GRACE: Final = 2.0  # seconds: for the robot's answers and a busy computer
+DRIVER_GRACE: Final = 5.0  # s the runner waits past a driver's time_limit for its verdict
 READY_TIMEOUT: Final = 5.0
 DUPLICATE: Final = "duplicate: a script with this id was accepted already; it is not run again"
 
@@ -323,7 +324,7 @@ class _Run:
     # per channel, the turn of its last command: done when the next may go (speech: once heard)
     turns: dict[str, asyncio.Future[None]] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
-    interruptions: list[str] = field(default_factory=list)
+    interrupted: bool = False  # an action was cut short on the robot by something outside the stack
 
 
 class _Report:
@@ -341,10 +342,6 @@ class _Report:
     def failed(self, error: str) -> None:
         self.run.failures.append(f"action {self.index} ({self.action}): {error}")
         self.emit("failed", error=error)
-
-    def interrupted(self, why: str) -> None:
-        self.run.interruptions.append(f"action {self.index} ({self.action}): {why}")
-        self.emit("failed", error=f"{INTERRUPTED}: {why}")
 
     def emit(self, status: ActionStatus, **detail: object) -> None:
         self.runner._emit_action(self.run, self.index, self.action, status, **detail)
@@ -367,7 +364,7 @@ class ScriptRunner:
         queue_size: int = 8,
         action_timeout: float = 60.0,
         ready_timeout: float = READY_TIMEOUT,
-        timeout_grace: float = TIMEOUT_GRACE,
+        time_limit_grace: float = DRIVER_GRACE,
         clock: Clock | None = None,
     ) -> None:
         if not isinstance(driver.limits, Limits):
@@ -376,7 +373,7 @@ class ScriptRunner:
             raise ValueError("queue_size must be at least 1")
         self.driver, self.robot, self.origin, self.emit = driver, robot, origin, emit
         self.queue_size, self.action_timeout = queue_size, action_timeout
-        self.ready_timeout, self.timeout_grace = ready_timeout, timeout_grace
+        self.ready_timeout, self.time_limit_grace = ready_timeout, time_limit_grace
         self.clock: Clock = clock or LoopClock()
         ontology = ontology or onto.load()
         self._specs = _arg_specs(ontology)
@@ -480,7 +477,8 @@ class ScriptRunner:
             elif run.failures:
                 self._emit_script(run.script, "failed", error="; ".join(run.failures), run=run)
             else:
-                self._emit_script(run.script, "interrupted" if run.interruptions else "finished", run=run)
+                status = "interrupted" if run.interrupted else "finished"
+                self._emit_script(run.script, status, run=run)
         finally:
             self._current = None
 
@@ -642,11 +640,11 @@ class ScriptRunner:
     async def _finish(self, report: _Report, waits: Sequence[asyncio.Task[None]]) -> None:
         results = await asyncio.gather(*waits, return_exceptions=True)
         errors = [r for r in results if isinstance(r, BaseException)]
-        failures = [e for e in errors if not isinstance(e, Interrupted)]
-        if failures:
-            report.failed(_describe(failures[0]))
-        elif errors:  # stopped on the robot, and not by this runner (its stops end the run first)
-            report.interrupted(_describe(errors[0]))
+        if errors and not all(isinstance(e, Interrupted) for e in errors):
+            report.failed(_describe(next(e for e in errors if not isinstance(e, Interrupted))))
+        elif errors:  # the stack's own stops cancel the script first, so this one came from elsewhere
+            report.run.interrupted = True
+            report.emit("interrupted", reason=_describe(errors[0]))
         else:
             report.emit("completed")
 
@@ -661,12 +659,13 @@ class ScriptRunner:
             raise DriverError(_describe(err)) from err
 
     def completion_bound(self, call: Action) -> float:
-        """Seconds ``call``'s completion is awaited once the robot took it (see the module docstring)."""
-        expected = getattr(self.driver, "expected_seconds", None)
-        seconds = expected(call) if expected is not None else None
-        if seconds is None:
+        """Seconds ``call``'s completion is awaited once the robot took it: the driver's ``time_limit``
+        plus the grace, else ``action_timeout`` (see the module docstring)."""
+        own = getattr(self.driver, "time_limit", None)
+        limit = own(call) if own is not None else None
+        if limit is None:
             return self.action_timeout
-        return max(0.0, float(seconds)) * TIMEOUT_SLACK + self.timeout_grace
+        return max(0.0, float(limit)) + self.time_limit_grace
 
     async def _bounded(self, done: Done, call: Action) -> None:
         """Await ``done``; if the robot reports nothing within :meth:`completion_bound`, stop the

@@ -38,7 +38,7 @@ from shared.messages import (
     ScriptEvent,
 )
 from shared.robot_limits import Limits, Range
-from shared.script_runner import Interrupted, ScriptRunner
+from shared.script_runner import DRIVER_GRACE, Interrupted, ScriptRunner
 from shared.testing import ROOT, run_service, start_router, wait_subscribed, wait_until, wait_until_async
 
 ORIGIN = Origin(service="test", instance="t")
@@ -115,6 +115,7 @@ async def misty(
     limits: Limits = MISTY_LIMITS,
     chars_per_second: float = server.CHARS_PER_SECOND,
     action_timeout: float = 5,
+    time_limit_grace: float = DRIVER_GRACE,
 ) -> AsyncIterator[Rig]:
     sim = MistySim(scale=0.05, chars_per_second=chars_per_second)
     running = await server.start(sim, port=port) if start_sim else None
@@ -129,6 +130,7 @@ async def misty(
         origin=ORIGIN,
         emit=events.append,
         action_timeout=action_timeout,
+        time_limit_grace=time_limit_grace,
     )
     worker = asyncio.create_task(runner.run())
     if running:
@@ -402,8 +404,8 @@ def test_speech_stopped_on_misty_by_someone_else_is_interrupted() -> None:
             await rig.until(lambda: rig.status("s1"))
             assert rig.status("s1") == "interrupted"
             said = [e for e in rig.actions() if e.index == 0]
-            assert [e.status for e in said] == ["started", "failed"]
-            assert said[-1].error == "interrupted: speech stopped on Misty before its end"
+            assert [e.status for e in said] == ["started", "interrupted"]
+            assert said[-1].reason == "speech stopped on Misty before its end"
             assert "tts/stop" not in [c["path"] for c in await rig.calls()]  # the bridge stopped nothing
 
     run(body())
@@ -444,12 +446,11 @@ def test_speech_longer_than_the_fixed_timeout_completes() -> None:
 
 def test_overdue_speech_is_stopped_on_misty() -> None:
     async def body() -> None:
-        async with misty(
-            chars_per_second=0.01
-        ) as rig:  # "Hi there" lasts 40 s here: its event never comes in time
+        # "Hi there" lasts 40 s here: its event does not come within its limit (1 s) and the grace
+        async with misty(chars_per_second=0.01, time_limit_grace=1.0) as rig:
             assert await rig.run(script(Action("SayText", ("Hi there",))), timeout=10) == "failed"
             error = [e.error for e in rig.actions() if e.status == "failed"][0]
-            assert error == "SayText: no completion reported within 3 s; stopped"
+            assert error == "SayText: no completion reported within 2 s; stopped"
             assert [c["path"] for c in await rig.calls()] == ["tts/speak", "tts/stop"]
             assert rig.sim.speech.current is None
 

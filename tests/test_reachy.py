@@ -399,7 +399,7 @@ def test_a_move_stopped_on_the_daemon_by_someone_else_is_interrupted(daemon: Dae
                 await http.post(f"{daemon.url}/api/move/stop", json={"uuid": moving[0]})
             assert await run.until(s.id) == "interrupted"
             looked = [e for e in run.actions(s.id) if e.index == 0]
-            assert looked[-1].status == "failed" and looked[-1].error.startswith("interrupted: ")
+            assert looked[-1].status == "interrupted" and looked[-1].reason == "the move was stopped"
             assert [e.status for e in run.actions(s.id) if e.index == 1][-1] == "completed"
 
     asyncio.run(main())

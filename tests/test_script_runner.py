@@ -46,6 +46,7 @@ class FakeDriver:
         self.fail: dict[str, str] = {}  # method → error on sending
         self.hang: set[str] = set()  # methods whose completion never comes
         self.slow: dict[str, float] = {}  # method → seconds the robot takes to take the command
+        self.cut: set[str] = set()  # methods the robot cuts short itself (someone else stopped them)
 
     async def _reply(self, method: str) -> None:
         if method in self.slow:
@@ -61,6 +62,8 @@ class FakeDriver:
         if method in self.hang:
             await asyncio.Event().wait()
         await self.clock.sleep(seconds)
+        if method in self.cut:
+            raise Interrupted(f"{method}: stopped on the robot by someone else")
 
     async def say_text(self, text: str) -> Done:
         self._record(f"say_text({text})")
@@ -416,7 +419,7 @@ def test_a_completion_that_never_comes_fails_after_the_timeout() -> None:
 
 
 class TimedDriver(FakeDriver):
-    """The fake robot that says how long each action takes (``expected_seconds``), can be not ready,
+    """The fake robot that says how long each action may take (``time_limit``), can be not ready,
     and whose speech someone else can stop (``abort``)."""
 
     def __init__(self, clock: ManualClock, actions: frozenset[str] | None = None) -> None:
@@ -431,7 +434,7 @@ class TimedDriver(FakeDriver):
         if self.not_ready:
             raise DriverError(self.not_ready)
 
-    def expected_seconds(self, call: Action) -> float | None:
+    def time_limit(self, call: Action) -> float | None:
         if call.name == "SayText":
             return WORD_S * len(str(call.args[0]).split())
         return MOTION_S
@@ -483,8 +486,8 @@ def test_speech_stopped_by_someone_else_is_interrupted_not_failed() -> None:
 
     b = timed_run(body)
     say_events = [e for e in b.action_events() if e.index == 0]
-    assert [e.status for e in say_events] == ["started", "failed"]
-    assert say_events[-1].error == "interrupted: speech stopped on the robot"
+    assert [e.status for e in say_events] == ["started", "interrupted"]
+    assert say_events[-1].reason == "speech stopped on the robot"
     assert (1, "completed") in [(i, s) for _, i, s in b.actions()]  # the rest of the script went on
     final = [e for _, e in b.events if isinstance(e, ScriptEvent)][-1]
     assert (final.status, final.error) == ("interrupted", "")
@@ -533,14 +536,14 @@ def test_each_action_is_awaited_as_long_as_it_takes_and_stopped_when_overdue() -
         await b.clock.advance(101)
         b.driver.hang.add("look_in_direction")
         b.runner.submit(script(LOOK, id="s2"))
-        await b.clock.advance(5)
+        await b.clock.advance(8)
 
     b = timed_run(body, action_timeout=60)
     assert ("s1", "finished") in [(i, s) for _, i, s in b.scripts()]
-    assert b.runner.completion_bound(LOOK) == pytest.approx(MOTION_S * 1.5 + 2.0)
+    assert b.runner.completion_bound(LOOK) == pytest.approx(MOTION_S + 5.0)
     overdue = [e for e in b.action_events() if e.script_id == "s2" and e.status == "failed"]
-    assert overdue[0].error == "LookInDirection: no completion reported within 2.75 s; stopped"
-    assert [c for t, c in b.driver.calls if c == "stop_motion" and 103 < t < 104.5]  # stopped on time
+    assert overdue[0].error == "LookInDirection: no completion reported within 5.5 s; stopped"
+    assert [c for t, c in b.driver.calls if c == "stop_motion" and 106 < t < 107]  # stopped on time
     assert ("s2", "failed") in [(i, s) for _, i, s in b.scripts()]
 
 
@@ -548,11 +551,39 @@ def test_overdue_speech_is_stopped_with_the_speech_stop() -> None:
     async def body(b: Bench) -> None:
         b.driver.hang.add("say_text")
         b.runner.submit(script(say("a b c d"), id="s1"))
-        await b.clock.advance(5)
+        await b.clock.advance(8)
 
     b = timed_run(body)
     assert [c for _, c in b.driver.calls] == ["ready", "say_text(a b c d)", "stop_speech"]
-    assert b.driver.calls[-1][0] == pytest.approx(0.4 * 1.5 + 2.0)
+    assert b.driver.calls[-1][0] == pytest.approx(0.4 + 5.0)
+
+
+def test_an_action_the_robot_cut_short_by_itself_is_interrupted_and_so_is_its_script() -> None:
+    async def body(b: Bench) -> None:
+        b.driver.cut.add("say_text")
+        b.runner.submit(script(say("a b c"), LOOK, id="s1"))
+        await b.clock.advance(2)
+
+    b = run(body)
+    statuses = {(e.index, e.status): e for e in b.action_events()}
+    assert (0, "completed") not in statuses and (1, "completed") in statuses
+    assert "someone else" in statuses[0, "interrupted"].reason
+    assert b.scripts()[-1][1:] == ("s1", "interrupted")
+
+
+def test_a_driver_that_bounds_an_action_itself_gets_its_limit_and_grace_not_the_runners_timeout() -> None:
+    long = say(" ".join(["word"] * 700))  # 70 s of speech at the fake robot's rate
+
+    async def body(b: Bench) -> None:
+        b.driver.time_limit = lambda action: 150.0 if action.name == "SayText" else None  # type: ignore[attr-defined]
+        b.runner.submit(script(long, id="long"))
+        b.runner.submit(script(Action("LookInDirection", ("left",)), id="hung"))
+        b.driver.hang.add("look_in_direction")
+        await b.clock.advance(135)
+
+    b = run(body, action_timeout=60)
+    assert (70, "long", "finished") in b.scripts()  # not failed at 60 s while the robot talks on
+    assert (130, "hung", "failed") in b.scripts()  # an action the driver does not bound: 60 s as before
 
 
 def test_speech_that_fails_to_send_does_not_block_later_speech() -> None:

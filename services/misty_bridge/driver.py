@@ -7,8 +7,9 @@ motion-complete event), the eyes once Misty took the image. ``stop_speech`` is `
 
 A script starts only once the event stream is up (:meth:`MistyDriver.ready`, within ``READY_TIMEOUT``):
 after a restart Misty answers HTTP at once, and a script started then would run its motions and fail
-its speech. Each action's completion bound (:meth:`MistyDriver.expected_seconds`) is its ``Duration``
-for a motion and its length at ``mapping.SPEECH_CHARS_PER_SECOND`` for speech.
+its speech. Each action's time limit (:meth:`MistyDriver.time_limit`, which the runner waits plus its
+grace before it stops the action on the robot) is its ``Duration`` for a motion, and for speech its
+length at ``mapping.SPEECH_CHARS_PER_SECOND`` times ``SPEECH_SLACK`` (Misty's rate is an estimate).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from shared.robot_limits import Limits
 from shared.script_runner import Done, Substitution, done_now
 
 READY_TIMEOUT: Final = 3.0  # for the event stream before a script starts (it reconnects within 1 s)
+SPEECH_SLACK: Final = 1.5  # a speech's time limit: its estimated length times this
 
 
 class MistyDriver:
@@ -56,10 +58,11 @@ class MistyDriver:
         within ``READY_TIMEOUT``."""
         await self.client.wait_stream(READY_TIMEOUT)
 
-    def expected_seconds(self, call: Action) -> float | None:
-        """How long ``call`` takes on Misty once taken: its Duration, or its speech's length."""
+    def time_limit(self, call: Action) -> float | None:
+        """How long ``call`` may take on Misty once taken: its Duration, or its speech's estimated
+        length with slack."""
         if call.name == "SayText":
-            return speech_seconds(str(call.args[0]))
+            return speech_seconds(str(call.args[0])) * SPEECH_SLACK
         return {
             "LookInDirection": self.timing.look,
             "TiltHead": self.timing.tilt,

@@ -23,8 +23,9 @@ that someone else stopped (the daemon reports ``move_cancelled``: the runner say
 Speech stopped by someone else cannot be told: the daemon reports nothing about a sound once it plays.
 
 A script starts only once the move-event stream is up (:meth:`ReachyDriver.ready`); each action's
-completion bound (:meth:`ReachyDriver.expected_seconds`) is its move's duration, or its sound's
-length (estimated from the text at ``speech.WORDS_PER_MINUTE`` before the sound is made).
+time limit (:meth:`ReachyDriver.time_limit`, which the runner waits plus its grace before it stops the
+action on the robot) is its move's duration, or its sound's length (before the sound is made, the
+text's length at ``speech.WORDS_PER_MINUTE`` times ``ESTIMATE_SLACK``).
 
 ``PointAt`` and ``SetEyes`` are done by the robot's own means, not by its arms or eyes (it has neither):
 they are reported as substitutions (``mapping.POINT_DESCRIPTION``, ``mapping.EYES_DESCRIPTION``) whose
@@ -60,6 +61,7 @@ SUBSTITUTIONS: Final = {
 }
 START_TIMEOUT: Final = 5.0  # for the daemon's move_started after it took the goto
 READY_TIMEOUT: Final = 3.0  # for the move-event stream before a script starts
+ESTIMATE_SLACK: Final = 1.5  # a speech's time limit before its sound is made: the estimate times this
 SOUNDS_KEPT: Final = 256  # uploaded sounds remembered (text → the daemon's file), least recent dropped
 
 Sleep = Callable[[float], Awaitable[None]]
@@ -128,14 +130,14 @@ class ReachyDriver:
         within ``READY_TIMEOUT``."""
         await self.client.wait_stream(READY_TIMEOUT)
 
-    def expected_seconds(self, call: Action) -> float | None:
-        """How long ``call`` takes once the daemon took it: its move's duration, or its sound's length."""
+    def time_limit(self, call: Action) -> float | None:
+        """How long ``call`` may take once the daemon took it: its move's duration, or its sound's length."""
         if call.name == "SayText":
             text = str(call.args[0])
             sound = self._sounds.get(text)
             if sound is not None and sound.done() and sound.exception() is None:
                 return self._scaled_seconds(sound.result().seconds)
-            return self._scaled_seconds(speech.estimated_seconds(text))
+            return self._scaled_seconds(speech.estimated_seconds(text) * ESTIMATE_SLACK)
         return {
             "LookInDirection": self.timing.look,
             "TiltHead": self.timing.tilt,

@@ -104,7 +104,7 @@ async def simulated_robots(
                 emit=partial(_collect, robot),
                 clock=ScaledClock(scale),
                 action_timeout=max(5.0, 60.0 * scale) / scale,  # sleeps are scaled: ≥ 5 s of wall time
-                timeout_grace=max(2.0, 5.0 / scale),  # the robots' answers take wall time: ≥ 5 s of it
+                time_limit_grace=max(5.0, 5.0 / scale),  # the robots' answers take wall time: ≥ 5 s of it
                 ready_timeout=max(5.0, 5.0 / scale),  # so does a robot's readiness
             )
             tasks.append(asyncio.get_running_loop().create_task(robot.runner.run()))
