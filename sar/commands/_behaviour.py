@@ -7,7 +7,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.planner.behaviour import LEXICON, MODELS, BehaviourPlanner
+from services.planner.behaviour import BehaviourPlanner
+from services.planner.behaviour.models import domain_names, task_domain
 
 
 def add_state_arguments(p: argparse.ArgumentParser) -> None:
@@ -20,13 +21,28 @@ def add_state_arguments(p: argparse.ArgumentParser) -> None:
         metavar="K=V",
         help="state descriptors, e.g. level=3 rapport=low 'next-move=small-blue-triangle spin clockwise'",
     )
-    p.add_argument(
-        "--model", nargs="+", default=None, metavar="FILE", help="HDDL domain files (default: hddl/)"
-    )
-    p.add_argument(
-        "--lexicon", default=None, metavar="FILE", help="phrase lexicon (default: hddl/lexicon.toml)"
-    )
+    add_model_arguments(p)
     p.add_argument("--language", default=None, help="lexicon language for speech (default: the lexicon's)")
+
+
+def add_model_arguments(p: argparse.ArgumentParser) -> None:
+    """Which models to plan with: a task domain of hddl/domains.toml, or HDDL files and lexicons."""
+    p.add_argument(
+        "--domain",
+        default=None,
+        metavar="NAME",
+        help=f"task domain of hddl/domains.toml ({', '.join(domain_names())}; default: the first)",
+    )
+    p.add_argument(
+        "--model", nargs="+", default=None, metavar="FILE", help="HDDL domain files (default: the domain's)"
+    )
+    p.add_argument(
+        "--lexicon",
+        nargs="+",
+        default=None,
+        metavar="FILE",
+        help="phrase lexicons, merged in order (default: the domain's)",
+    )
 
 
 def parse_state(pairs: list[str]) -> dict[str, object]:
@@ -46,7 +62,8 @@ def parse_state(pairs: list[str]) -> dict[str, object]:
 
 
 def load_planner(args: argparse.Namespace) -> BehaviourPlanner:
-    models = [Path(m) for m in args.model] if args.model else list(MODELS)
-    return BehaviourPlanner.load(
-        models, Path(args.lexicon) if args.lexicon else LEXICON, language=args.language
-    )
+    """The planner the options name: ``--model``/``--lexicon`` override the ``--domain``'s files."""
+    domain = task_domain(args.domain)  # a ValueError names the known domains
+    models = [Path(m) for m in args.model] if args.model else list(domain.models)
+    lexicons = [Path(p) for p in args.lexicon] if args.lexicon else list(domain.lexicons)
+    return BehaviourPlanner.load(models, lexicons, language=args.language)

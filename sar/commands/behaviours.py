@@ -1,10 +1,12 @@
-"""`sar behaviours count|list`: enumerate every distinct behaviour of the models.
+"""`sar behaviours count|list|reuse`: enumerate every distinct behaviour of the models.
 
 The space is every intent crossed with every level, rapport, affect and gaze and with the task situations
 of ``hddl/situations.toml``; every method choice the planner can make is explored. A behaviour is a
 distinct symbolic action script (phrase symbols, before a wording is chosen). ``count`` also reports how
 many arise under the deterministic ``first`` strategy, and with ``--rendered`` how many distinct scripts
-the wordings make.
+the wordings make. ``reuse`` reports how much of the behaviour comes from the social library
+(``services/planner/behaviour/reuse.py``). ``--domain`` picks a task domain of ``hddl/domains.toml``
+(default: the first, tangram) with its models, lexicons and situations.
 """
 
 from __future__ import annotations
@@ -18,25 +20,22 @@ from pathlib import Path
 import msgspec
 
 from sar.cli import BAD_INPUT, OK
-from sar.commands._behaviour import load_planner
+from sar.commands._behaviour import add_model_arguments, load_planner
 from sar.commands._common import report
-from services.planner.behaviour import SITUATIONS, Census, behaviours, census, load_situations
+from services.planner.behaviour import Census, behaviours, census, load_situations
+from services.planner.behaviour.models import task_domain
+from services.planner.behaviour.reuse import Reuse, reuse
 from services.planner.errors import HddlError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("behaviours", help="count or list every distinct behaviour the models can produce")
-    p.add_argument("action", choices=["count", "list"])
+    p.add_argument("action", choices=["count", "list", "reuse"])
     p.add_argument("--intent", nargs="+", action="extend", default=[], help="only these intents")
     p.add_argument(
-        "--situations", default=None, metavar="FILE", help="task situations (default: hddl/situations.toml)"
+        "--situations", default=None, metavar="FILE", help="task situations (default: the domain's)"
     )
-    p.add_argument(
-        "--model", nargs="+", default=None, metavar="FILE", help="HDDL domain files (default: hddl/)"
-    )
-    p.add_argument(
-        "--lexicon", default=None, metavar="FILE", help="phrase lexicon (default: hddl/lexicon.toml)"
-    )
+    add_model_arguments(p)
     p.add_argument("--language", default=None, help="lexicon language for speech")
     p.add_argument("--rendered", action="store_true", help="count: also distinct scripts after wording")
     p.add_argument("--limit", type=int, default=None, help="list: at most this many behaviours")
@@ -47,11 +46,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     try:
         planner = load_planner(args)
-        situations = load_situations(Path(args.situations) if args.situations else SITUATIONS)
+        situations = load_situations(
+            Path(args.situations) if args.situations else task_domain(args.domain).situations
+        )
         unknown = [i for i in args.intent if i not in planner.intents]
         if unknown:
             raise ValueError(f"unknown intent(s): {', '.join(unknown)} (known: {', '.join(planner.intents)})")
         intents = args.intent or None
+        if args.action == "reuse":
+            print_reuse(reuse(planner, situations), planner, args.json)
+            return OK
         if args.action == "count":
             print_census(
                 census(planner, situations, rendered=args.rendered, intents=intents), planner, args.json
@@ -96,3 +100,26 @@ def print_census(c: Census, planner, as_json: bool) -> None:
     )
     if c.rendered is not None:
         print(f"{c.rendered} distinct scripts once wordings are chosen")
+
+
+def print_reuse(r: Reuse, planner, as_json: bool) -> None:
+    if as_json:
+        data = msgspec.to_builtins(r)
+        for key in ("methods_declared", "tasks_declared", "methods_used", "applications", "actions"):
+            data[key]["fraction"] = round(getattr(r, key).fraction, 4)
+        print(json.dumps(data, indent=2))
+        return
+    print(f"model: {', '.join(planner.domain.sources)}; library: {r.library}")
+    print(f"{'':<34}{'library':>9}{'domain':>9}{'library %':>11}")
+    for label, share in (
+        ("methods declared", r.methods_declared),
+        ("tasks with methods", r.tasks_declared),
+        ("methods used (any choice)", r.methods_used),
+        ("method applications (`first`)", r.applications),
+        ("robot actions emitted (`first`)", r.actions),
+    ):
+        print(f"{label:<34}{share.library:>9}{share.domain:>9}{100 * share.fraction:>10.1f}%")
+    print(
+        f"{r.states} census states, {r.no_behaviour} without a behaviour; library methods never used: "
+        f"{', '.join(r.library_methods_unused) or 'none'}"
+    )

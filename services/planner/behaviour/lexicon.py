@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import msgspec
@@ -39,13 +40,32 @@ class Lexicon(msgspec.Struct, frozen=True):
         return names.get(language, names.get(self.default, symbol))
 
 
-def load_lexicon(path: str | Path = LEXICON) -> Lexicon:
-    data = load_toml(path)
-    default = data.get("lexicon", {}).get("default", "en")
-    phrases = {}
-    for name, entry in data.get("phrase", {}).items():
-        wordings = {k: tuple(v) for k, v in entry.items() if k != "level"}
-        if default not in wordings:
-            raise ValueError(f"{path}: phrase {name} has no '{default}' wording")
-        phrases[name] = Phrase(int(entry.get("level", 0)), wordings)
-    return Lexicon(default, phrases, data.get("term", {}))
+def load_lexicon(paths: str | Path | Sequence[str | Path] = LEXICON) -> Lexicon:
+    """The lexicon of one file, or of several merged in order (a task domain's over the shared one);
+    a ValueError names a phrase or term that two files both define."""
+    files = [paths] if isinstance(paths, str | Path) else list(paths)
+    if not files:
+        raise ValueError("no lexicon file given")
+    default = ""
+    phrases: dict[str, Phrase] = {}
+    terms: dict[str, dict[str, str]] = {}
+    where: dict[str, str] = {}
+    for path in files:
+        data = load_toml(path)
+        default = default or data.get("lexicon", {}).get("default", "en")
+        for name, entry in data.get("phrase", {}).items():
+            _once(where, f"phrase {name}", path)
+            wordings = {k: tuple(v) for k, v in entry.items() if k != "level"}
+            if default not in wordings:
+                raise ValueError(f"{path}: phrase {name} has no '{default}' wording")
+            phrases[name] = Phrase(int(entry.get("level", 0)), wordings)
+        for name, names in data.get("term", {}).items():
+            _once(where, f"term {name}", path)
+            terms[name] = names
+    return Lexicon(default, phrases, terms)
+
+
+def _once(where: dict[str, str], what: str, path: str | Path) -> None:
+    if what in where:
+        raise ValueError(f"{path}: {what} is defined in {where[what]} already")
+    where[what] = str(path)

@@ -1,10 +1,14 @@
 """Where the project's own models are: the ``hddl`` package's data files, found through the import
-system so that an installed copy (not only a checkout) finds them."""
+system so that an installed copy (not only a checkout) finds them, and the task domains they make up
+(``hddl/domains.toml``: for each, its HDDL files, lexicons and census situations)."""
 
 from __future__ import annotations
 
 import importlib.util
+from dataclasses import dataclass
 from pathlib import Path
+
+from shared.cache import load_toml
 
 
 def _models_dir() -> Path:
@@ -19,7 +23,53 @@ def _models_dir() -> Path:
 
 
 HDDL_DIR = _models_dir()
-MODELS = (HDDL_DIR / "social.hddl", HDDL_DIR / "tangram.hddl")
+SOCIAL = HDDL_DIR / "social.hddl"
+MODELS = (SOCIAL, HDDL_DIR / "tangram.hddl")
 LEXICON = HDDL_DIR / "lexicon.toml"
 SITUATIONS = HDDL_DIR / "situations.toml"
 PROBLEMS = HDDL_DIR / "problems"
+DOMAINS_FILE = HDDL_DIR / "domains.toml"
+
+
+@dataclass(frozen=True, slots=True)
+class TaskDomain:
+    """One task: the models the planner composes for it, its lexicons and its census situations."""
+
+    name: str
+    title: str
+    models: tuple[Path, ...]
+    lexicons: tuple[Path, ...]
+    situations: Path
+
+
+def task_domains(path: Path = DOMAINS_FILE) -> dict[str, TaskDomain]:
+    """Every task domain of ``path``, in its order (the first is the default); a ValueError names a bad entry."""
+    found: dict[str, TaskDomain] = {}
+    for name, entry in load_toml(path).get("domain", {}).items():
+        try:
+            found[name] = TaskDomain(
+                name,
+                str(entry["title"]),
+                tuple(path.parent / f for f in entry["models"]),
+                tuple(path.parent / f for f in entry["lexicons"]),
+                path.parent / entry["situations"],
+            )
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"{path}: domain {name} lacks or misspells {err}") from None
+    if not found:
+        raise ValueError(f"{path}: no [domain.<name>] table")
+    return found
+
+
+def task_domain(name: str | None = None) -> TaskDomain:
+    """The task domain ``name`` (None: the default); a ValueError names the known ones."""
+    domains = task_domains()
+    if name is None:
+        return next(iter(domains.values()))
+    if name not in domains:
+        raise ValueError(f"unknown task domain '{name}' (known: {', '.join(domains)})")
+    return domains[name]
+
+
+def domain_names() -> tuple[str, ...]:
+    return tuple(task_domains())

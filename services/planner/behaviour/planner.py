@@ -15,7 +15,7 @@ from typing import Any
 from services.planner.behaviour.diagnosis import unmet
 from services.planner.behaviour.errors import BadState, NoBehaviour, UnknownIntent
 from services.planner.behaviour.lexicon import Lexicon, load_lexicon
-from services.planner.behaviour.models import LEXICON, MODELS
+from services.planner.behaviour.models import LEXICON, MODELS, task_domain
 from services.planner.behaviour.render import Renderer, StepRenderer
 from services.planner.behaviour.script import Behaviour, Symbolic
 from services.planner.cache import compiled_planner, load_domain
@@ -66,9 +66,18 @@ class BehaviourPlanner:
 
     @classmethod
     def load(
-        cls, paths: Sequence[str | Path] = MODELS, lexicon: str | Path = LEXICON, **kw: Any
+        cls,
+        paths: Sequence[str | Path] = MODELS,
+        lexicon: str | Path | Sequence[str | Path] = LEXICON,
+        **kw: Any,
     ) -> BehaviourPlanner:
         return cls(load_domain(*paths), lexicon=load_lexicon(lexicon), **kw)
+
+    @classmethod
+    def for_domain(cls, name: str | None = None, **kw: Any) -> BehaviourPlanner:
+        """The planner of a task domain of ``hddl/domains.toml`` (None: the default, tangram)."""
+        domain = task_domain(name)
+        return cls.load(domain.models, domain.lexicons, **kw)
 
     # -- state --
     def facts(self, state: Mapping[str, object], intent: str | None = None) -> tuple[Atom, ...]:
