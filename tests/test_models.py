@@ -1,5 +1,7 @@
 """The HDDL models in hddl/: standard HDDL, consistent with the ontology and the lexicon, and complete.
 
+Every task domain of hddl/domains.toml (tangram, tea) is held to the same checks, each composed with the
+one social library; what only one task has (a piece and its move, a step of the routine) is tested for it.
 Every count here is measured on the models, over the same state space as `sar behaviours`.
 """
 
@@ -16,11 +18,15 @@ from sar.cli import OK, main
 from services.planner import behaviour as B
 from services.planner.behaviour.enumeration import CORE, Enumerator, reachable_predicates, state_space
 from services.planner.behaviour.models import PROBLEMS as PROBLEM_DIR
+from services.planner.behaviour.models import task_domains
 from services.planner.io.parser import load_domain, load_problem
 from services.planner.model import And, Atom, Subtask
 from services.planner.validate import validate
 
 SOCIAL, TANGRAM = (str(p) for p in B.MODELS)
+DOMAINS = task_domains()
+TEA = str(DOMAINS["tea"].models[-1])
+TASK_FILES = {name: str(d.models[-1]) for name, d in DOMAINS.items()}  # each domain's own file
 PROBLEMS = sorted(PROBLEM_DIR.glob("*.hddl"))
 STANDARD_REQUIREMENTS = {
     ":hierarchy",
@@ -31,18 +37,43 @@ STANDARD_REQUIREMENTS = {
 }
 
 
+@pytest.fixture(scope="module", params=list(DOMAINS))
+def domain(request) -> str:
+    return request.param
+
+
 @pytest.fixture(scope="module")
-def bp() -> B.BehaviourPlanner:
+def bp(domain) -> B.BehaviourPlanner:
+    return B.default_planner() if domain == "tangram" else B.BehaviourPlanner.for_domain(domain)
+
+
+@pytest.fixture(scope="module")
+def situations(domain) -> list[dict]:
+    return B.load_situations(DOMAINS[domain].situations)
+
+
+@pytest.fixture(scope="module")
+def tangram() -> B.BehaviourPlanner:
     return B.default_planner()
 
 
 @pytest.fixture(scope="module")
-def enumerated(bp) -> tuple[Enumerator, list[tuple[str, dict, list]]]:
+def tea() -> B.BehaviourPlanner:
+    return B.BehaviourPlanner.for_domain("tea")
+
+
+@pytest.fixture(scope="module")
+def elsewhere(domain) -> set[str]:
+    """Every name (constant, phrase) the other task domains' models declare."""
+    others = [B.BehaviourPlanner.for_domain(d).domain for d in DOMAINS if d != domain]
+    return {c.name for d in others for c in d.constants}
+
+
+@pytest.fixture(scope="module")
+def enumerated(bp, situations) -> tuple[Enumerator, list[tuple[str, dict, list]]]:
     """Every state of the census space with its plans (symbolic scripts)."""
     enum = Enumerator(bp)
-    rows = [
-        (intent, state, enum.plans(intent, state)) for intent, state in state_space(bp, B.load_situations())
-    ]
+    rows = [(intent, state, enum.plans(intent, state)) for intent, state in state_space(bp, situations)]
     return enum, rows
 
 
@@ -58,7 +89,9 @@ def atoms_of(formula) -> list[Atom]:
 
 
 @pytest.mark.parametrize(
-    "files", [[SOCIAL], [TANGRAM], [SOCIAL, TANGRAM]], ids=["social", "tangram", "composed"]
+    "files",
+    [[SOCIAL], [TANGRAM], [SOCIAL, TANGRAM], [TEA], [SOCIAL, TEA]],
+    ids=["social", "tangram", "composed", "tea", "tea-composed"],
 )
 def test_models_validate(files):
     assert validate(load_domain(*files)) == []
@@ -69,10 +102,12 @@ def test_sar_check_passes_on_models_and_problems(capsys):
     assert main(["check", SOCIAL, TANGRAM, *tangram_problems]) == OK
     social_problems = [str(p) for p in PROBLEMS if load_problem(p).domain == "sar-social"]
     assert main(["check", SOCIAL, *social_problems]) == OK
+    tea_problems = [str(p) for p in PROBLEMS if load_problem(p).domain == "sar-tea"]
+    assert tea_problems and main(["check", SOCIAL, TEA, *tea_problems]) == OK
     assert "ok:" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("path", [SOCIAL, TANGRAM], ids=["social", "tangram"])
+@pytest.mark.parametrize("path", [SOCIAL, TANGRAM, TEA], ids=["social", "tangram", "tea"])
 def test_no_dialect(path):
     text = re.sub(r";[^\n]*", "", Path(path).read_text())
     assert '"' not in text, "quoted strings: speech belongs in the lexicon"
@@ -82,9 +117,9 @@ def test_no_dialect(path):
     assert set(domain.requirements) <= STANDARD_REQUIREMENTS
 
 
-def test_no_name_is_used_for_two_kinds_of_thing():
+def test_no_name_is_used_for_two_kinds_of_thing(domain):
     # Standard parsers (e.g. unified-planning) keep one namespace and fold case.
-    d = load_domain(SOCIAL, TANGRAM)
+    d = load_domain(SOCIAL, TASK_FILES[domain])
     kinds: dict[str, set[str]] = {}
     for kind, names in (
         ("type", [t.name for t in d.types]),
@@ -107,6 +142,7 @@ def test_a_standard_parser_reads_each_file():
     for domain, problem in (
         (SOCIAL, PROBLEM_DIR / "persist-social-only.hddl"),
         (TANGRAM, PROBLEM_DIR / "instruct-spin.hddl"),
+        (TEA, PROBLEM_DIR / "tea-too-soon.hddl"),
     ):
         parsed = up.PDDLReader().parse_problem(domain, str(problem))
         assert len(parsed.methods) == len(load_domain(domain).methods)
@@ -115,12 +151,12 @@ def test_a_standard_parser_reads_each_file():
 # ---- size --------------------------------------------------------------------------------------------
 
 
-def test_at_least_121_methods_on_32_tasks(bp):
-    assert len(bp.domain.methods) >= 121
-    assert len({m.task for m in bp.domain.methods}) >= 32
+def test_at_least_121_methods_on_32_tasks(tangram):
+    assert len(tangram.domain.methods) >= 121
+    assert len({m.task for m in tangram.domain.methods}) >= 32
 
 
-def test_at_least_1500_unique_behaviours(enumerated):
+def test_at_least_1500_unique_behaviours(domain, enumerated):
     _, rows = enumerated
     unique = {script for _, _, plans in rows for script in plans}
     firsts = {plans[0] for _, _, plans in rows if plans}
@@ -128,10 +164,10 @@ def test_at_least_1500_unique_behaviours(enumerated):
     assert 0 < len(firsts) < len(unique)
 
 
-def test_split_enumeration_equals_the_planners_own(bp):
+def test_split_enumeration_equals_the_planners_own(bp, situations):
     # The census plans each subtask apart (no action has effects); check it against whole-plan enumeration.
     fast, slow = Enumerator(bp), Enumerator(bp, split=False)
-    space = list(state_space(bp, B.load_situations()))
+    space = list(state_space(bp, situations))
     for intent, state in space[:: max(1, len(space) // 150)]:
         assert fast.plans(intent, state) == slow.plans(intent, state), (intent, state)
 
@@ -150,11 +186,17 @@ def test_primitive_actions_are_ontology_robot_actions(bp):
         )
 
 
-def test_types_and_constants_match_the_vocabularies(bp):
+def test_every_vocabulary_is_a_type_of_some_domain():
+    types = {t.name for d in DOMAINS for t in B.BehaviourPlanner.for_domain(d).domain.types}
+    assert {v.name for v in B.default_planner().ontology.vocabularies} <= types
+
+
+def test_types_and_constants_match_the_vocabularies(bp, elsewhere):
     o = bp.ontology
     parents = {t.name: t.parents for t in bp.domain.types}
     for v in o.vocabularies:
-        assert v.name in parents, f"vocabulary {v.name} is no HDDL type"
+        if v.name not in parents:
+            continue  # another task's vocabulary (the test above holds each to some domain)
         assert parents[v.name] == ((v.parent,) if v.parent else ("object",)), v.name
     for c in bp.domain.constants:
         if c.type == "phrase":
@@ -165,7 +207,9 @@ def test_types_and_constants_match_the_vocabularies(bp):
         assert o.symbol_type(c.name) == c.type, f"constant {c.name} - {c.type} is not in that vocabulary"
     declared = {c.name for c in bp.domain.constants}
     for v in o.vocabularies:
-        assert {val.symbol for val in v.values} <= declared, f"{v.name} values missing from the models"
+        if v.name in parents:  # a value of a shared vocabulary may belong to another task (tea's `waiting`)
+            missing = {val.symbol for val in v.values} - declared - elsewhere
+            assert not missing, f"{v.name} values missing from every model: {sorted(missing)}"
 
 
 def test_predicates_are_descriptors_with_allowed_values(bp):
@@ -205,12 +249,14 @@ def _speech(domain):
                 yield m, s.args
 
 
-def test_every_phrase_used_is_in_the_lexicon(bp):
+def test_every_phrase_used_is_in_the_lexicon(bp, elsewhere):
     phrases = {c.name for c in bp.domain.constants if c.type == "phrase"}
     assert phrases <= set(bp.lexicon.phrases), sorted(phrases - set(bp.lexicon.phrases))
     used = {args[0] for _, args in _speech(bp.domain)}
     assert used == phrases, "declared phrases nobody says, or said but undeclared"
-    assert set(bp.lexicon.phrases) == phrases, sorted(set(bp.lexicon.phrases) - phrases)
+    # the shared lexicon also words the other tasks' phrases; nothing in it is said by no domain
+    unsaid = set(bp.lexicon.phrases) - phrases - elsewhere
+    assert not unsaid, sorted(unsaid)
 
 
 def test_slots_match_the_wordings(bp):
@@ -221,8 +267,14 @@ def test_slots_match_the_wordings(bp):
 
 
 def test_every_term_has_a_name(bp):
-    terms = set(bp.ontology.symbols("term"))
+    o = bp.ontology
+    terms = {c.name for c in bp.domain.constants if o.is_a(c.type, "term")}
     assert terms <= set(bp.lexicon.terms), sorted(terms - set(bp.lexicon.terms))
+
+
+def test_every_term_of_the_ontology_has_a_name_in_some_domain():
+    named = {t for d in DOMAINS for t in B.BehaviourPlanner.for_domain(d).lexicon.terms}
+    assert set(B.default_planner().ontology.symbols("term")) <= named
 
 
 def test_every_phrase_has_a_level_and_two_wordings(bp):
@@ -240,7 +292,7 @@ def test_no_method_is_unreachable(bp, enumerated):
     assert unused == set()
 
 
-def test_every_intent_has_a_behaviour_at_every_level(bp):
+def test_every_intent_has_a_behaviour_at_every_level(bp):  # in each domain
     o = bp.ontology
     values = {n: [v.value for v in o.vocabulary_by_name[o.descriptor_by_name[n].type].values] for n in CORE}
     for intent in o.intents:
@@ -270,7 +322,8 @@ def test_higher_levels_are_more_explicit(bp, enumerated):
     assert sorted(by_level) == [1, 2, 3, 4]
 
 
-def test_level_4_instruct_names_the_piece_and_the_move(bp):
+def test_level_4_instruct_names_the_piece_and_the_move(tangram):
+    bp = tangram
     script = bp.plan("instruct", {"level": 4, "next-move": "small-blue-triangle spin clockwise"})
     said = " ".join(a.args[0] for a in script.action_list if a.name == "SayText")
     assert "small blue triangle" in said and "clockwise" in said
@@ -299,3 +352,31 @@ def test_low_rapport_take_turn_shifts_gaze_to_the_user(bp):
 def test_take_and_release_turn_read_only_social_state(bp):
     for task in ("take-turn", "release-turn"):
         assert reachable_predicates(bp.domain, task) <= {"rapport", "affect", "gaze"}
+
+
+def test_tea_instructs_the_due_step_by_name_from_level_3(tea):
+    state = {"task-state": "error", "tea-step": "boil-kettle"}
+    said = {
+        level: " ".join(
+            a.args[0]
+            for a in tea.plan("instruct", {**state, "level": level}).action_list
+            if a.name == "SayText"
+        )
+        for level in (2, 3, 4)
+    }
+    assert "kettle" not in said[2]
+    assert "switch the kettle on" in said[3] and "switch the kettle on" in said[4]
+    too_soon = tea.plan("instruct", {**state, "level": 4, "step-fault": "too-soon"})
+    assert too_soon.description == "instruct by tea-instruct-l4-too-soon"
+
+
+def test_tea_says_where_a_missing_item_is_at_level_4(tea):
+    behaviour = tea.plan("reconcile-belief", {"level": 4, "needed-item": "milk fridge"})
+    said = " ".join(a.args[0] for a in behaviour.action_list if a.name == "SayText")
+    assert "milk" in said and "fridge" in said
+
+
+def test_a_state_of_another_task_plans_with_the_general_methods(tangram, tea):
+    # Perception for one task can report values only another task's model declares: no error, no match.
+    assert tangram.plan("inform", {"level": 2, "task-state": "waiting"}).description == "inform by inform-l2"
+    assert tea.plan("inform", {"level": 4, "task-state": "on-paper"}).description == "inform by tea-inform-l4"
