@@ -54,7 +54,7 @@ from typing import Any, Final
 from shared.config import ConfigError
 from shared.keys import KeyExprError, check_name
 
-DEFAULT_SOURCES: Final = ("tangram",)
+DEFAULT_SOURCES: Final = ("tangram", "tea")  # the simulated users of the task domains (hddl/domains.toml)
 DEFAULT_HOSTS: Final = ("localhost", "127.0.0.1", "router")  # router: compose.yaml's router service
 CERT_DAYS: Final = 825  # the longest validity common TLS clients accept for a server certificate
 PASSWORD_BYTES: Final = 24

@@ -129,15 +129,19 @@ def robot_services(robots: Robots) -> list[Service]:
     return simulators + bridges
 
 
-def services(seed: int, out: Path, robots: Robots | None = None) -> list[Service]:
-    """The stack ``sar up`` runs (and ``compose.yaml`` runs the same way, with :data:`CONTAINERS`)."""
+def services(seed: int, out: Path, robots: Robots | None = None, domain: str | None = None) -> list[Service]:
+    """The stack ``sar up`` runs (and ``compose.yaml`` runs the same way, with :data:`CONTAINERS`).
+
+    ``domain`` (a task domain of hddl/domains.toml; None: the default, tangram, with the services' own
+    defaults) goes to the planner (its models), the decider (its rules) and the simulated user."""
+    task = ("--domain", domain) if domain else ()
     return [
         Service("recorder", "services.recorder", ("--out", str(out)), wave=0, observer=True),
         Service("trace", "sar.cli", ("trace",), wave=0, announces=False, observer=True, trace=True),
-        Service("planner", "services.planner", wave=1),
+        Service("planner", "services.planner", task, wave=1),
         *robot_services(robots or Robots()),
-        Service("decider", "services.decider", wave=2),
-        Service("perception", "services.perception", ("--seed", str(seed), "--repeat"), wave=3),
+        Service("decider", "services.decider", task, wave=2),
+        Service("perception", "services.perception", (*task, "--seed", str(seed), "--repeat"), wave=3),
     ]
 
 
@@ -158,7 +162,7 @@ def role_of(service: Service) -> str | None:
     if module in ("recorder", "sar.cli"):
         return "observer"
     if module == "perception":
-        return f"perception-{_arg(service, '--source', 'tangram')}"
+        return f"perception-{_arg(service, '--source', _arg(service, '--domain', 'tangram'))}"
     if service.module in {e.bridge for e in registry.robots()} or module == "simrobot":
         return f"bridge-{_arg(service, '--robot', service.name)}"
     raise ValueError(f"no role for service {service.name} ({service.module})")
@@ -210,6 +214,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="no TLS, no authentication, no access control: anyone who reaches the port drives the robots",
     )
     p.add_argument("--seed", type=int, default=1, help="the simulated session's seed (default: %(default)s)")
+    p.add_argument(
+        "--domain",
+        default=None,
+        metavar="NAME",
+        help="the task domain of hddl/domains.toml (tangram, tea): the planner's models, the decider's "
+        "rules and the simulated user (default: tangram)",
+    )
     p.add_argument("--out", type=Path, help="where logs and the recording go (default: recordings/<time>/)")
     p.add_argument(
         "--grace", type=float, default=5.0, metavar="S", help="SIGTERM to SIGKILL (default: %(default)s)"
@@ -289,9 +300,16 @@ def run(args: argparse.Namespace) -> int:
         flags = " / ".join(f"--{name}" for name in urls)
         say(f"cannot start: --stand-in runs no bridges, so {flags} mean nothing with it")
         return BAD_INPUT
+    if args.domain is not None:
+        # the behaviour package is the planner's: only a stack given a domain pays for importing it here
+        from services.planner.behaviour.models import domain_names
+
+        if args.domain not in domain_names():
+            say(f"cannot start: no task domain {args.domain!r} (known: {', '.join(domain_names())})")
+            return BAD_INPUT
     ports = {e.name: free_port() for e in entries}
     robots = Robots(urls, args.stand_in, ports, entries=entries)
-    stack = [s for s in services(args.seed, out, robots) if not (s.trace and args.no_trace)]
+    stack = [s for s in services(args.seed, out, robots, args.domain) if not (s.trace and args.no_trace)]
     try:
         console = console_service(args.console)
     except ValueError as err:

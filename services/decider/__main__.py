@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from services.decider.cueing import Cueing
-from services.decider.rules import RULES_FILE, RulesError, load_rules
+from services.decider.rules import RulesError, load_rules, rules_file
 from services.decider.service import Decider
 from shared import logs
 from shared.bus import Bus, BusError
@@ -17,8 +17,12 @@ from shared.keys import KeyExprError
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m services.decider", description=__doc__.splitlines()[0])
+    parser.add_argument("--rules", type=Path, default=None, help="the rules file (default: the domain's)")
     parser.add_argument(
-        "--rules", type=Path, default=RULES_FILE, help="the rules file (default: %(default)s)"
+        "--domain",
+        default=None,
+        metavar="NAME",
+        help="the task domain whose rules to use: rules.toml for tangram (the default), NAME.rules.toml beside it",
     )
     parser.add_argument(
         "--robot",
@@ -29,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tick", type=float, default=0.25, help="seconds between idle checks (%(default)s)")
     args = parser.parse_args(argv)
     try:
-        rules = load_rules(args.rules)
+        rules = load_rules(args.rules or rules_file(args.domain))
         config = BusConfig.from_env()
     except (RulesError, ConfigError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -101,6 +101,22 @@ class Rules:
         return table.get(value, value)
 
 
+def rules_file(domain: str | None = None) -> Path:
+    """The rules of a task domain: ``rules.toml`` for tangram (and None), ``<domain>.rules.toml`` beside it."""
+    if domain in (None, "tangram"):
+        return RULES_FILE
+    path = RULES_FILE.with_name(f"{domain}.rules.toml")
+    if not path.is_file():
+        known = [
+            "tangram",
+            *sorted(p.name.removesuffix(".rules.toml") for p in RULES_FILE.parent.glob("*.rules.toml")),
+        ]
+        raise RulesError(
+            path, [f"no decider rules for the task domain '{domain}' (known: {', '.join(known)})"]
+        )
+    return path
+
+
 def load_rules(path: str | Path = RULES_FILE, ontology: onto.Ontology | None = None) -> Rules:
     """The rules in ``path``, checked against ``ontology`` (default: the shared one)."""
     ontology = ontology or onto.load()

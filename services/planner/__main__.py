@@ -1,4 +1,7 @@
-"""``python -m services.planner [--models FILE...] [--robots NAME...]``: run the planner service.
+"""``python -m services.planner [--domain NAME | --models FILE...] [--robots NAME...]``: run the planner service.
+
+``--domain`` serves a task domain of hddl/domains.toml (its models and lexicons; default: the first,
+tangram); ``--models`` and ``--lexicon`` override its files.
 
 The bus comes from the ``SAR_*`` variables (``shared/config.py``); see ``service.py`` for what it does.
 """
@@ -9,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from services.planner.behaviour import LEXICON, MODELS
+from services.planner.behaviour.models import domain_names, task_domain
 from services.planner.service import run
 from shared.config import BusConfig, ConfigError
 from shared.keys import KeyExprError, check_name
@@ -25,14 +28,22 @@ def _robot(text: str) -> str:
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m services.planner", description=__doc__.splitlines()[0])
     parser.add_argument(
+        "--domain",
+        choices=domain_names(),
+        default=None,
+        help="the task domain to serve (default: the first, tangram)",
+    )
+    parser.add_argument(
         "--models",
         nargs="+",
         type=Path,
-        default=list(MODELS),
+        default=None,
         metavar="FILE",
-        help="HDDL domain files, composed in order (default: the social library and the tangram domain)",
+        help="HDDL domain files, composed in order (default: the domain's: the social library and its own)",
     )
-    parser.add_argument("--lexicon", type=Path, default=LEXICON, help="phrase lexicon (TOML)")
+    parser.add_argument(
+        "--lexicon", nargs="+", type=Path, default=None, metavar="FILE", help="phrase lexicons (TOML), merged"
+    )
     parser.add_argument(
         "--robots",
         nargs="*",
@@ -48,7 +59,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         metavar="DIR",
         help="the folder a reload may load models from (default: the folder of --models)",
     )
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    domain = task_domain(args.domain)
+    args.models = args.models or list(domain.models)
+    args.lexicon = args.lexicon or list(domain.lexicons)
+    return args
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -85,6 +85,9 @@ log = logs.get_logger("planner.service")
 
 
 # ---- models ----------------------------------------------------------------------------------------
+Lexicons = Path | Sequence[Path]  # one lexicon file, or several merged in order
+
+
 class ModelError(ValueError):
     """Models that cannot be served; ``problems`` names each (file, line and column where known)."""
 
@@ -93,8 +96,9 @@ class ModelError(ValueError):
         super().__init__("\n".join(self.problems))
 
 
-def load_planner(files: Sequence[Path], lexicon: Path = LEXICON) -> BehaviourPlanner:
-    """Parse, validate and compile the domain ``files`` with ``lexicon``; a ModelError names every problem."""
+def load_planner(files: Sequence[Path], lexicon: Lexicons = LEXICON) -> BehaviourPlanner:
+    """Parse, validate and compile the domain ``files`` with ``lexicon`` (one file, or several merged in
+    order: a task domain's over the shared one); a ModelError names every problem."""
     try:
         domain = load_domain(*files)
     except HddlError as err:
@@ -106,7 +110,8 @@ def load_planner(files: Sequence[Path], lexicon: Path = LEXICON) -> BehaviourPla
         planner = BehaviourPlanner(domain, lexicon=load_lexicon(lexicon))
         _warm(planner)
     except Exception as err:  # noqa: BLE001 - whatever a new model breaks, the old one must stay serving
-        problem = f"cannot compile or plan with the models and {lexicon}: {type(err).__name__}: {err}"
+        named = ", ".join(map(str, _lexicon_files(lexicon)))
+        problem = f"cannot compile or plan with the models and {named}: {type(err).__name__}: {err}"
         raise ModelError([problem]) from None
     if not planner.intents:
         raise ModelError([f"{', '.join(map(str, files))}: no task for any intent of the ontology"])
@@ -135,10 +140,16 @@ def within(root: Path, names: Sequence[str]) -> tuple[Path, ...]:
     return paths
 
 
-def _host_paths(model_root: Path, lexicon: Path) -> tuple[tuple[str, str], ...]:
-    """What a reply must not show of this host's file system, and what it shows instead: the lexicon by
+def _lexicon_files(lexicon: Lexicons) -> tuple[Path, ...]:
+    return (lexicon,) if isinstance(lexicon, Path) else tuple(lexicon)
+
+
+def _host_paths(model_root: Path, lexicon: Lexicons) -> tuple[tuple[str, str], ...]:
+    """What a reply must not show of this host's file system, and what it shows instead: each lexicon by
     its name, the model folder (resolved or as given) as nothing, so files read relative to it."""
-    pairs = {str(lexicon.resolve()): lexicon.name, str(lexicon): lexicon.name}
+    pairs = {}
+    for path in _lexicon_files(lexicon):
+        pairs.update({str(path.resolve()): path.name, str(path): path.name})
     for root in (model_root.resolve(), model_root.absolute()):
         pairs[str(root) + os.sep] = ""
     return tuple(sorted(pairs.items(), key=lambda pair: -len(pair[0])))  # the longest first
@@ -205,7 +216,7 @@ class PlannerService:
         planner: BehaviourPlanner,
         files: Sequence[Path],
         *,
-        lexicon: Path = LEXICON,
+        lexicon: Lexicons = LEXICON,
         robots: Sequence[str] | None = None,
         model_root: Path | None = None,
     ) -> None:
@@ -481,7 +492,7 @@ class PlannerService:
 def run(
     files: Sequence[Path] = MODELS,
     *,
-    lexicon: Path = LEXICON,
+    lexicon: Lexicons = LEXICON,
     robots: Sequence[str] | None = None,
     model_root: Path | None = None,
     config: BusConfig | None = None,
