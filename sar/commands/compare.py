@@ -2,7 +2,7 @@
 
 Runs the script (a JSON file in the paper's format, read by ``shared/paper_script.py`` as a bridge's
 ``POST /script`` reads it; or the behaviour the planner gives for ``--intent`` and ``--state``;
-``--census``: every distinct behaviour of the tangram model, one after another) on every robot's
+``--census``: every distinct behaviour of the model (of `--domain`, default tangram), one after another) on every robot's
 simulator (in this process, or with ``--simulators processes`` each in a process of its own, as a robot
 is a machine of its own) through their bridges' drivers and the shared script runner (the harness is
 ``shared/compare/``; each bridge's ``simulated.py`` says how its robot runs simulated), and reports per
@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _scripts(args: argparse.Namespace) -> Iterable[ActionScript]:
     if args.census:
-        return (script for _, _, script in census_scripts())
+        return (script for _, _, script in census_scripts(domain=args.domain))
     if args.intent:
         planned = load_planner(args).plan(args.intent, parse_state(args.state), args.seed)
         actions = [Action(a.name, tuple(a.args)) for a in planned.action_list]
@@ -144,13 +144,16 @@ async def _compare_all(
 
 
 def census_scripts(
-    intents: Sequence[str] | None = None,
+    intents: Sequence[str] | None = None, domain: str | None = None
 ) -> Iterator[tuple[str, dict[str, Any], ActionScript]]:
-    """Every distinct behaviour of the tangram model (the census's unique scripts), first wording each."""
-    from services.planner.behaviour import behaviours, default_planner
+    """Every distinct behaviour of a task domain's model (default: tangram; the census's unique scripts),
+    first wording each."""
+    from services.planner.behaviour import BehaviourPlanner, behaviours, default_planner, load_situations
+    from services.planner.behaviour.models import task_domain
 
-    bp = default_planner()
-    for intent, state, symbolic in behaviours(bp, intents=intents):
+    bp = default_planner() if domain is None else BehaviourPlanner.for_domain(domain)
+    situations = load_situations(task_domain(domain).situations)
+    for intent, state, symbolic in behaviours(bp, situations, intents=intents):
         rendered = bp.behaviour_of_symbolic(intent, symbolic)
         yield intent, state, as_script(intent, rendered.description, rendered.action_list)
 
