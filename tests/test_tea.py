@@ -10,11 +10,14 @@ from __future__ import annotations
 import asyncio
 import hashlib
 import json
+import os
+import signal
 import subprocess
 import sys
 import threading
 from collections import Counter
-from contextlib import ExitStack
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
 from dataclasses import replace
 from pathlib import Path
 
@@ -22,6 +25,7 @@ import pytest
 
 from sar import robots as registry
 from sar.commands.compare import census_scripts, simulated
+from sar.commands.up import Robots, Service, free_port, robot_services
 from services.decider.rules import load_rules, rules_file
 from services.perception.__main__ import SESSIONS
 from services.perception.sdk import check_facts
@@ -36,7 +40,7 @@ from shared.compare import Comparison, compare, simulated_robots
 from shared.keys import ANY
 from shared.messages import ActionEvent, ActionScript, Event, Intent, Outcome, ScriptEvent, StateUpdate
 from shared.security import DEFAULT_SOURCES
-from shared.testing import run_service, start_router, wait_subscribed, wait_until
+from shared.testing import ServiceProcess, run_service, start_router, wait_subscribed, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 # sha256 of hddl/social.hddl on main (d17c43c) when the tea domain was written against it. A change to the
@@ -244,6 +248,28 @@ def test_help_from_the_robot_makes_a_fix_likelier() -> None:
 
 
 # ---- a whole session over a real router ----------------------------------------------------------------
+@contextmanager
+def simulator(service: Service) -> Iterator[None]:
+    """A robot's simulator as `sar up` starts it, in a process group of its own, stopped after."""
+    process = subprocess.Popen(
+        service.command(sys.executable),
+        cwd=ROOT,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        yield
+    finally:
+        os.killpg(process.pid, signal.SIGTERM)
+        try:
+            process.wait(15)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+
+
 @pytest.mark.slow
 def test_the_simulated_tea_user_drives_a_session_on_every_robot_over_a_real_router() -> None:
     """Router, planner, decider and simulated user for tea, and every robot's bridge with its simulator:
@@ -273,10 +299,20 @@ def test_the_simulated_tea_user_drives_a_session_on_every_robot_over_a_real_rout
             wait_subscribed(bus)
             own = lambda name: replace(config, instance=name)  # noqa: E731
             with ExitStack() as stack:
-                for e in robots:
-                    bridge = ("--simulate", "--robot", e.name, "--http", "off", "--sim-scale", "0.1")
+                # the robots as `sar up` runs them: each simulator a process of its own, then its bridge
+                ports = {e.name: free_port() for e in robots}
+                for service in robot_services(Robots(ports=ports, entries=robots)):
+                    if not service.announces:
+                        stack.enter_context(simulator(service))
+                        continue
                     stack.enter_context(
-                        run_service(e.bridge, *bridge, config=own(e.name), ready=f"{e.name}-bridge")
+                        ServiceProcess(
+                            service.module,
+                            service.args,
+                            config=own(service.name),
+                            ready=f"{service.name}-bridge",
+                            timeout=60,  # a vendor's simulator (Reachy Mini's daemon) takes a while
+                        )
                     )
                 for service in ("planner", "decider"):
                     module = f"services.{service}"
