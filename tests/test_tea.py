@@ -311,7 +311,7 @@ def test_the_simulated_tea_user_drives_a_session_on_every_robot_over_a_real_rout
                             service.args,
                             config=own(service.name),
                             ready=f"{service.name}-bridge",
-                            timeout=60,  # a vendor's simulator (Reachy Mini's daemon) takes a while
+                            timeout=60,  # a vendor's simulator can take a while to start
                         )
                     )
                 for service in ("planner", "decider"):
