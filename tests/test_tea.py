@@ -11,6 +11,7 @@ import asyncio
 import hashlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -348,3 +349,29 @@ def test_the_simulated_tea_user_drives_a_session_on_every_robot_over_a_real_rout
     for s in scripts:
         if s.intent in task_intents:
             assert " by tea-" in s.description, s.description
+
+
+def test_sar_behave_plans_a_tea_behaviour() -> None:
+    done = sar(
+        "behave", "reconcile-belief", "--domain", "tea", "--state", "level=4", "needed-item=teabag cupboard"
+    )
+    assert done.returncode == 0, done.stderr
+    said = [a["args"][0] for a in json.loads(done.stdout)["actionList"] if a["name"] == "SayText"]
+    assert any("teabag" in s and "cupboard" in s for s in said), said
+
+
+@pytest.mark.slow
+def test_sar_up_runs_the_tea_stack_on_a_secured_bus(tmp_path: Path) -> None:
+    """`sar up --domain tea`: the tea user's state (its own source and role), the tea models' behaviours."""
+    from tests.test_up import Up
+
+    stack = Up(tmp_path, "--duration", "6", "--domain", "tea", "--stand-in", "--console", "off")
+    try:
+        tea_state = lambda: any(re.search(r"\sstate\s+tea: ", line) for line in list(stack.lines))  # noqa: E731
+        assert wait_until(tea_state, timeout=60), stack.explain()
+        greeted = lambda: any('"follow-script by tea-script-' in line for line in list(stack.lines))  # noqa: E731
+        assert wait_until(greeted, timeout=30), stack.explain()
+        assert stack.process.wait(60) == 0, stack.explain()
+        assert "perception exit 0" in stack.stderr()
+    finally:
+        stack.close()
