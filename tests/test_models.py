@@ -365,7 +365,7 @@ def test_tea_instructs_the_due_step_by_name_from_level_3(tea):
         for level in (2, 3, 4)
     }
     assert "kettle" not in said[2]
-    assert "switch the kettle on" in said[3] and "switch the kettle on" in said[4]
+    assert "boil the kettle" in said[3] and "boil the kettle" in said[4]
     too_soon = tea.plan("instruct", {**state, "level": 4, "step-fault": "too-soon"})
     assert too_soon.description == "instruct by tea-instruct-l4-too-soon"
 
