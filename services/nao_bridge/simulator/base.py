@@ -10,10 +10,11 @@ qi advertises parameter types but does not enforce them on the Python side, so :
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
 import time
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Final, TypeVar
@@ -24,11 +25,16 @@ from services.nao_bridge.simulator.scheduler import Scheduler
 
 T = TypeVar("T")
 MAX_CALLS: Final = 10_000  # calls kept for SARSimulator.calls(): the most recent
+MAX_TASKS: Final = 1_000  # posted tasks remembered for wait / isRunning / stop: the most recent
 _MAP: Final = "\x00map"  # marks a map among the frozen arguments (no NAOqi argument is this string)
 
 
 class Recorder:
     """The calls the simulated NAO received, in order: service, method, args, when, and its error.
+
+    ``t`` is seconds since the simulator started, ``at`` the wall-clock time (``time.time()``, so a test
+    in another process on the same host can set it beside its own): when the call began to run, which
+    for a call that waited for a free worker thread is when one freed, not when it arrived.
 
     It keeps the last :data:`MAX_CALLS`, so a simulator that serves for hours keeps its memory bounded;
     the arguments are kept as tuples, which the garbage collector stops tracking, so the record does
@@ -43,6 +49,7 @@ class Recorder:
     def record(self, service: str, method: str, args: tuple[Any, ...]) -> dict[str, Any]:
         entry = {"service": service, "method": method, "args": _frozen(args), "error": ""}
         entry["t"] = time.monotonic() - self._start
+        entry["at"] = time.time()
         with self._lock:
             self._calls.append(entry)
         return entry
@@ -86,6 +93,104 @@ def serve(sim: Sim, service: str, method: str, args: tuple[Any, ...], run: Calla
     except Exception as err:
         entry["error"] = f"{type(err).__name__}: {err}"
         raise
+
+
+Stop = Callable[[], None]
+
+
+def finished(value: object = None) -> qi.Future:
+    """A future that is already done."""
+    promise = qi.Promise()
+    promise.setValue(value)
+    return promise.future()
+
+
+class Tasks:
+    """The calls a service started with ``pCall`` (NAOqi's ``post``): each task's id, the future of its
+    end and how to stop it. A posted call runs on no qi worker thread (its work is scheduled, as every
+    simulated duration is), so it never waits for a worker or holds one, however busy the pool."""
+
+    def __init__(self, sim: Sim, service: str) -> None:
+        self.sim, self.service = sim, service
+        self._tasks: OrderedDict[int, tuple[qi.Future, Stop]] = OrderedDict()
+        self._ids = itertools.count(1)
+        self._lock = threading.Lock()
+
+    def start(self, method: str, args: tuple[Any, ...], run: Callable[[], tuple[qi.Future, Stop]]) -> int:
+        """Record the call (marked ``posted``), start it, and return its task id at once."""
+        entry = self.sim.recorder.record(self.service, method, args)
+        entry["posted"] = True
+        try:
+            future, stop = run()
+        except Exception as err:
+            entry["error"] = f"{type(err).__name__}: {err}"
+            raise
+        with self._lock:
+            number = next(self._ids)
+            self._tasks[number] = (future, stop)
+            while len(self._tasks) > MAX_TASKS:
+                self._tasks.popitem(last=False)
+        return number
+
+    def wait(self, number: int) -> qi.Future:
+        """The task's end (an unknown or forgotten task: done already), holding no worker meanwhile."""
+        with self._lock:
+            task = self._tasks.get(number)
+        return finished() if task is None else task[0]
+
+    def running(self, number: int) -> bool:
+        with self._lock:
+            task = self._tasks.get(number)
+        return task is not None and not task[0].isFinished()
+
+    def stop(self, number: int) -> None:
+        self.sim.recorder.record(self.service, "stop", (number,))
+        with self._lock:
+            task = self._tasks.get(number)
+        if task is not None and not task[0].isFinished():
+            task[1]()
+
+
+class Posting:
+    """NAOqi's calls on every module (ALModule): ``pCall(method, args…)`` starts a method as a task and
+    answers its id as soon as it started; ``wait(id)`` is that task's end (a future: no worker waits for
+    it), ``wait(id, ms)`` waits at most ``ms`` (0: for ever) holding its worker and answers whether it
+    timed out, ``isRunning(id)``, ``stop(id)``. A service says in :meth:`posted` what each method does."""
+
+    def __init__(self, sim: Sim, service: str) -> None:
+        self.tasks = Tasks(sim, service)
+
+    @qi.nobind
+    def posted(self, method: str, args: tuple[Any, ...]) -> tuple[qi.Future, Stop]:
+        raise ValueError(f"pCall: {self.tasks.service} has no timed method {method!r}")
+
+    @qi.bind(qi.Int32, qi.AnyArguments)
+    def pCall(self, *call: Any) -> int:
+        if not call or not isinstance(call[0], str):
+            raise TypeError("pCall takes a method name, then its arguments")
+        method, args = call[0], tuple(call[1:])
+        return self.tasks.start(method, args, lambda: self.posted(method, args))
+
+    @qi.bind(qi.Void, [qi.Int32])
+    def wait(self, number: int) -> qi.Future:
+        return self.tasks.wait(number)
+
+    @qi.bind(qi.Bool, [qi.Int32, qi.Int32], methodName="wait")
+    def waitFor(self, number: int, milliseconds: int) -> bool:
+        future = self.tasks.wait(number)
+        if milliseconds <= 0:
+            future.wait()
+            return False
+        future.wait(milliseconds)
+        return not future.isFinished()
+
+    @qi.bind(qi.Bool, [qi.Int32])
+    def isRunning(self, number: int) -> bool:
+        return self.tasks.running(number)
+
+    @qi.bind(qi.Void, [qi.Int32])
+    def stop(self, number: int) -> None:
+        self.tasks.stop(number)
 
 
 def text(value: object, what: str) -> str:

@@ -11,7 +11,7 @@ from typing import Final
 
 import qi
 
-from services.nao_bridge.simulator.base import Sim, number, serve, text
+from services.nao_bridge.simulator.base import Posting, Sim, Stop, number, serve, text
 
 NAME = "ALLeds"
 GROUPS: Final = ("FaceLeds", "LeftFaceLeds", "RightFaceLeds", "ChestLeds", "EarLeds", "BrainLeds")
@@ -64,11 +64,30 @@ def rgb_of(value: int) -> tuple[float, float, float]:
 
 
 @qi.multiThreaded()
-class ALLeds:
-    """The qi service object; see the module docstring."""
+class ALLeds(Posting):
+    """The qi service object; see the module docstring. ``pCall("fadeRGB", …)`` starts a fade as a task
+    (either overload); ``stop`` changes nothing: the colour is set at once, the fade only takes its time."""
 
     def __init__(self, sim: Sim, lights: Lights) -> None:
+        super().__init__(sim, NAME)
         self.__sim, self.__lights = sim, lights
+
+    @qi.nobind
+    def posted(self, method: str, args: tuple[object, ...]) -> tuple[qi.Future, Stop]:
+        if method == "fadeRGB" and len(args) == 5:
+            group, *rgb, seconds = args
+            colour = tuple(
+                number(v, name, 0.0, 1.0) for v, name in zip(rgb, ("red", "green", "blue"), strict=True)
+            )
+            return self.__lights.fade(text(group, "group"), colour, seconds), _unstoppable  # type: ignore[arg-type]
+        if method == "fadeRGB" and len(args) == 3:
+            group, value, seconds = args
+            if isinstance(value, str):
+                if value not in COLOURS:
+                    raise ValueError(f"colour {value!r} is not one of {', '.join(COLOURS)}")
+                return self.__lights.fade(text(group, "group"), COLOURS[value], seconds), _unstoppable
+            return self.__lights.fade(text(group, "group"), rgb_of(value), seconds), _unstoppable  # type: ignore[arg-type]
+        return super().posted(method, args)
 
     @qi.bind(qi.Void, [qi.String, qi.Float, qi.Float, qi.Float, qi.Float], methodName="fadeRGB")
     def fadeFloats(self, group: str, red: float, green: float, blue: float, seconds: float) -> qi.Future:
@@ -106,3 +125,7 @@ class ALLeds:
     @qi.bind(qi.List(qi.String), [])
     def listGroups(self) -> list[str]:
         return serve(self.__sim, NAME, "listGroups", (), lambda: ["AllLeds", *GROUPS])
+
+
+def _unstoppable() -> None:
+    """A fade's stop: the simulated LEDs take their colour at once, so there is nothing to cut short."""

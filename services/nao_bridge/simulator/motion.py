@@ -14,7 +14,7 @@ from typing import Any, Final
 import qi
 
 from services.nao_bridge.joints import JOINTS
-from services.nao_bridge.simulator.base import Sim, flag, number, numbers, serve, text
+from services.nao_bridge.simulator.base import Posting, Sim, Stop, flag, number, numbers, serve, text
 from services.nao_bridge.simulator.body import POSE, Body, Task, speed_seconds
 
 NAME = "ALMotion"
@@ -120,11 +120,32 @@ class Motions:
 
 
 @qi.multiThreaded()
-class ALMotion:
-    """The qi service object; see the module docstring."""
+class ALMotion(Posting):
+    """The qi service object; see the module docstring. ``pCall`` starts ``angleInterpolation``,
+    ``angleInterpolationWithSpeed``, ``openHand``/``closeHand``, ``wakeUp`` or ``rest`` as a task; its
+    ``stop`` kills the motion tasks on the joints it names (``rest`` and ``wakeUp``: on every joint)."""
 
     def __init__(self, sim: Sim, motions: Motions) -> None:
+        super().__init__(sim, NAME)
         self.__sim, self.__do = sim, motions
+
+    @qi.nobind
+    def posted(self, method: str, args: tuple[Any, ...]) -> tuple[qi.Future, Stop]:
+        do = self.__do
+        if method == "angleInterpolation" and len(args) == 4:
+            names, angles, times, absolute = args
+            future = do.interpolate(names, angles, times, flag(absolute, "isAbsolute"))
+            return future, lambda: do.kill(names)
+        if method == "angleInterpolationWithSpeed" and len(args) == 3:
+            names, targets, fraction = args
+            future = do.at_speed(method, names, targets, fraction, relative=False, blocking=True)
+            assert future is not None, "a blocking motion has a future"
+            return future, lambda: do.kill(names)
+        if method in ("openHand", "closeHand") and len(args) == 1:
+            return do.hand(method, args[0], 1.0 if method == "openHand" else 0.0), lambda: do.kill(args[0])
+        if method in ("wakeUp", "rest") and not args:
+            return (do.wake_up() if method == "wakeUp" else do.rest()), lambda: do.kill(None)
+        return super().posted(method, args)
 
     @qi.bind(qi.Void, [qi.Dynamic, qi.Dynamic, qi.Dynamic, qi.Bool])
     def angleInterpolation(self, names: Any, angles: Any, times: Any, absolute: bool) -> qi.Future:
@@ -219,11 +240,19 @@ class ALMotion:
 
 
 @qi.multiThreaded()
-class ALRobotPosture:
-    """The qi service object: postures are named; every one brings the joints to the resting pose."""
+class ALRobotPosture(Posting):
+    """The qi service object: postures are named; every one brings the joints to the resting pose.
+    ``pCall("goToPosture", name, speed)`` starts one as a task."""
 
     def __init__(self, sim: Sim, motions: Motions) -> None:
+        super().__init__(sim, POSTURE)
         self.__sim, self.__do = sim, motions
+
+    @qi.nobind
+    def posted(self, method: str, args: tuple[Any, ...]) -> tuple[qi.Future, Stop]:
+        if method == "goToPosture" and len(args) == 2:
+            return self.__do.go_to_posture(args[0], args[1]), lambda: self.__do.kill(None)
+        return super().posted(method, args)
 
     @qi.bind(qi.Bool, [qi.String, qi.Float])
     def goToPosture(self, name: str, speed: float) -> qi.Future:

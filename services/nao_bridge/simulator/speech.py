@@ -24,7 +24,7 @@ from typing import Final
 
 import qi
 
-from services.nao_bridge.simulator.base import Sim, number, serve, text
+from services.nao_bridge.simulator.base import Posting, Sim, Stop, number, serve, text
 from services.nao_bridge.simulator.memory import Store
 
 NAME = "ALTextToSpeech"
@@ -64,13 +64,35 @@ class Voice:
         self._ids = itertools.count(1)
 
     def say(self, say: str) -> qi.Future:
+        return self.task(say)[0]
+
+    def task(self, say: str) -> tuple[qi.Future, Stop]:
+        """Queue ``say``: the future of its end, and how to stop it alone (a posted ``say``'s ``stop``)."""
         with self.sim.lock:
             utterance = _Utterance(next(self._ids), say, qi.Promise())
             self.queue.append(utterance)
             self._status(utterance, "enqueued")
             if self.speaking is None:
                 self._next()
-            return utterance.promise.future()
+            return utterance.promise.future(), lambda: self.stop(utterance)
+
+    def stop(self, utterance: _Utterance) -> None:
+        """End one utterance: cut short if it is being spoken (the next one starts), dropped if queued."""
+        with self.sim.lock:
+            speaking = self.speaking is utterance
+            if speaking:
+                self.speaking = None
+            elif utterance in self.queue:
+                self.queue.remove(utterance)
+            else:
+                return
+        if speaking:
+            self.memory.raise_event(f"{NAME}/TextInterrupted", True)
+        self._status(utterance, "interrupted")
+        utterance.promise.setValue(None)
+        with self.sim.lock:
+            if self.speaking is None:
+                self._next()
 
     def stop_all(self) -> None:
         with self.sim.lock:
@@ -110,11 +132,20 @@ class Voice:
 
 
 @qi.multiThreaded()
-class ALTextToSpeech:
-    """The qi service object; see the module docstring."""
+class ALTextToSpeech(Posting):
+    """The qi service object; see the module docstring. ``pCall("say", text)`` queues the text as a task."""
 
     def __init__(self, sim: Sim, voice: Voice) -> None:
+        super().__init__(sim, NAME)
         self.__sim, self.__voice = sim, voice
+
+    @qi.nobind
+    def posted(self, method: str, args: tuple[object, ...]) -> tuple[qi.Future, Stop]:
+        if method == "say" and len(args) in (1, 2):
+            if len(args) == 2 and text(args[1], "language") not in LANGUAGES:
+                raise ValueError(f"language {args[1]!r} is not one of {', '.join(LANGUAGES)}")
+            return self.__voice.task(text(args[0], "text"))
+        return super().posted(method, args)
 
     @qi.bind(qi.Void, [qi.String])
     def say(self, say: str) -> qi.Future:
