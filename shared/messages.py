@@ -178,7 +178,7 @@ class ActionScript(Message, kw_only=True):
 
 
 # ---- execution -------------------------------------------------------------------------------------
-ActionStatus = Literal["started", "completed", "failed", "skipped", "substituted"]
+ActionStatus = Literal["started", "completed", "failed", "skipped", "substituted", "interrupted"]
 ScriptStatus = Literal[
     "accepted", "started", "finished", "failed", "cancelled", "preempted", "interrupted", "refused"
 ]
@@ -190,7 +190,8 @@ class ActionEvent(Message, kw_only=True):
     """What became of one action of a script (``index`` into its ``actionList``).
 
     ``failed`` carries an ``error``; ``skipped`` a ``reason`` (e.g. unsupported); ``substituted`` the
-    actions done instead, in ``substitute``.
+    actions done instead, in ``substitute``; ``interrupted`` (stopped on the robot by something outside the
+    stack, e.g. someone else stopped its speech) a ``reason`` naming what the robot reported.
     """
 
     intent_id: Id

@@ -19,7 +19,9 @@ Timing (``docs/architecture.md``, "Execution on robots"), the same on every robo
   speaks (the runner keeps this queue, so a driver is asked to speak only when the robot is silent).
   Actions after it do not wait. Its ``started`` event comes when it is really spoken.
 - A script has ``finished`` when every action has completed as the robot reports it (speech on its TTS
-  completion, motion after its duration); ``failed`` if any action failed (``error`` names each one).
+  completion, motion after its duration); ``failed`` if any action failed (``error`` names each one);
+  otherwise ``interrupted`` if the robot cut an action short that the stack did not stop (the driver's
+  :class:`Interrupted` while the script was neither cancelled nor preempted: someone else stopped it).
 
 Events (``shared.messages``), all passed to ``emit``
 ----------------------------------------------------
@@ -27,7 +29,8 @@ Events (``shared.messages``), all passed to ``emit``
   Cancel's id, or ``shutdown``) / ``preempted`` (``by`` the script that displaced it). A script dropped
   because the queue is full gets ``failed`` with ``error`` "overloaded: dropped, …"; a second script with
   the id of one accepted before (of the last ``IDS_REMEMBERED``) gets ``refused`` alone, not ``accepted``.
-- action: ``started`` (the robot took the command), then ``completed``; ``failed`` with the robot's error
+- action: ``started`` (the robot took the command), then ``completed`` (or ``interrupted``, with the
+  robot's ``reason``, when something outside the stack cut it short); ``failed`` with the robot's error
   (or a bad argument, or no completion within ``action_timeout``); ``skipped`` with a reason (an action
   the robot cannot do and has no substitute for); ``substituted`` with what is done instead, then
   ``started``/``completed`` of the substitute. Once a script is cancelled or preempted its actions report
@@ -302,6 +305,7 @@ class _Run:
     # per channel, the turn of its last command: done when the next may go (speech: once heard)
     turns: dict[str, asyncio.Future[None]] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
+    interrupted: bool = False  # an action was cut short on the robot by something outside the stack
 
 
 class _Report:
@@ -450,7 +454,8 @@ class ScriptRunner:
                 self._emit_script(run.script, "failed", error=f"internal: {run.task.exception()!r}", run=run)
             else:
                 error = "; ".join(run.failures)
-                self._emit_script(run.script, "failed" if error else "finished", error=error, run=run)
+                status = "failed" if error else "interrupted" if run.interrupted else "finished"
+                self._emit_script(run.script, status, error=error, run=run)
         finally:
             self._current = None
 
@@ -576,8 +581,11 @@ class ScriptRunner:
     async def _finish(self, report: _Report, waits: Sequence[asyncio.Task[None]]) -> None:
         results = await asyncio.gather(*waits, return_exceptions=True)
         errors = [r for r in results if isinstance(r, BaseException)]
-        if errors:
-            report.failed(_describe(errors[0]))
+        if errors and not all(isinstance(e, Interrupted) for e in errors):
+            report.failed(_describe(next(e for e in errors if not isinstance(e, Interrupted))))
+        elif errors:  # the stack's own stops cancel the script first, so this one came from elsewhere
+            report.run.interrupted = True
+            report.emit("interrupted", reason=_describe(errors[0]))
         else:
             report.emit("completed")
 
