@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import math
 import re
+import signal
 import socket
 import subprocess
 import sys
@@ -23,7 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from services.nao_bridge import mapping
-from services.nao_bridge.client import NaoCallError, NaoClient, NaoUnavailable
+from services.nao_bridge.client import NaoCallError, NaoClient, NaoUnavailable, Posted
 from services.nao_bridge.driver import NaoDriver, prepare
 from services.nao_bridge.joints import DEGREES, HEAD_PITCH_DEG, LIMITS, head_pitch_range
 from services.nao_bridge.simulator import base
@@ -570,11 +571,19 @@ class Recording:
         done.set_result(None)
         return done
 
+    def post(self, service: str, method: str, *args: Any) -> Posted:
+        started: Future[int] = Future()
+        started.set_result(len(self.calls))
+        return Posted(f"{service}.{method}", started, self.call(service, method, *args))
+
+    def stop(self, service: str, method: str, *args: Any) -> Future[Any]:
+        return self.call(service, method, *args)
+
     def has(self, service: str) -> bool:
         return False
 
     def next_event(self, name: str) -> Future[Any]:
-        return Future()  # never raised: speech counts as started when its say is answered
+        return Future()  # never raised: speech counts as started when its task has ended
 
 
 ACTIONS = st.one_of(
@@ -718,50 +727,208 @@ def test_the_bridge_process_keeps_serving_through_a_lost_session() -> None:
             sim.stop()
 
 
-# ---- a robot whose worker threads are few ---------------------------------------------------------------
+# ---- a robot whose worker threads are few, a frozen robot, a slow one, speech stopped by others ------------
 @contextmanager
-def busy_nao(threads: int = 2) -> Iterator[str]:
-    """A simulated NAO in a process of its own whose timed methods hold their qi worker thread (as NAOqi's
-    do) and whose qi pool has ``threads`` threads, as on a busy robot: its URL."""
-    command = [sys.executable, "-m", "services.nao_bridge.simulator", "--port", "0", "--blocking"]
-    proc = subprocess.Popen(
-        [*command, "--threads", str(threads)], cwd=ROOT, stdout=subprocess.PIPE, text=True
-    )
+def simulator_process(*options: str) -> Iterator[tuple[subprocess.Popen[str], str]]:
+    """The simulated NAO in a process of its own with ``options``: the process and its URL."""
+    command = [sys.executable, "-m", "services.nao_bridge.simulator", "--port", "0", *options]
+    proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None
         found = re.search(r"tcp://\S+", proc.stdout.readline())
         assert found, "the simulator did not start"
-        yield found.group(0)
+        yield proc, found.group(0)
     finally:
+        proc.send_signal(signal.SIGCONT)  # (a test may have left it stopped)
         proc.terminate()
         proc.wait(10)
 
 
-def test_under_a_two_thread_pool_speech_is_reported_started_when_nao_starts_it() -> None:
-    """Two head and arm moves hold both of the robot's workers for 0.6 and 1.2 s, so its ``say`` waits
-    inside the robot; the bridge reports the speech started when NAO raises ``TextStarted``, not when
-    the call went out."""
-    with busy_nao(threads=2) as url:
-        watcher = qi.Session()
-        watcher.connect(url)
-        heard: list[float] = []
-        started_event = watcher.service("ALMemory").subscriber("ALTextToSpeech/TextStarted")
-        link = started_event.signal.connect(lambda _: heard.append(time.time()))
+@contextmanager
+def busy_nao(threads: int = 2) -> Iterator[tuple[subprocess.Popen[str], str]]:
+    """A simulated NAO whose timed methods hold their qi worker thread (as NAOqi's do) and whose qi pool
+    has ``threads`` threads, as on a busy robot."""
+    with simulator_process("--blocking", "--threads", str(threads)) as found:
+        yield found
+
+
+@dataclass
+class Bridged:
+    """The bridge process on a router, driving the NAO at ``url``; ``events`` is what it published."""
+
+    bus: Bus
+    robot: Any  # a qi session's SARSimulator, ALTextToSpeech, … : see ``service``
+    session: Any
+    events: list[Event] = field(default_factory=list)
+
+    def service(self, name: str) -> Any:
+        return self.session.service(name)
+
+    def final(self, script_id: str) -> str | None:
+        found = [e.status for e in self.events if isinstance(e, ScriptEvent) and e.script_id == script_id]
+        return next((s for s in found if s in FINAL), None)
+
+    def action(self, script_id: str, index: int, status: str) -> ActionEvent | None:
+        found = [
+            e
+            for e in self.events
+            if isinstance(e, ActionEvent) and (e.script_id, e.index, e.status) == (script_id, index, status)
+        ]
+        return found[0] if found else None
+
+    def run(self, s: ActionScript, timeout: float = 20.0) -> str:
+        self.bus.publish(self.bus.keys.script("nao"), s)
+        assert wait_until(lambda: self.final(s.id), timeout), self.events
+        return str(self.final(s.id))
+
+    def calls(self, *methods: str) -> list[dict[str, Any]]:
+        return [c for c in self.robot.calls() if not methods or c["method"] in methods]
+
+
+FINAL = (*TERMINAL, "interrupted")
+
+
+@contextmanager
+def bridged(url: str) -> Iterator[Bridged]:
+    """A router, the bridge process connected to ``url``, and a bus client following its events; the
+    bridge has finished a first script, so it is connected and prepared."""
+    with start_router() as router:
+        config = router.client_config("nao-test")
+        with (
+            run_service(
+                "services.nao_bridge", "--nao", url, "--http", "off", config=config, ready="nao-bridge"
+            ),
+            Bus("test", router.client_config("nao-test", "tester")) as bus,
+        ):
+            session = qi.Session()
+            session.connect(url)
+            try:
+                b = Bridged(bus, session.service("SARSimulator"), session)
+                bus.subscribe(bus.keys.event("nao"), Event, lambda e, _: b.events.append(e))
+                wait_subscribed(bus)
+                deadline = time.monotonic() + 15
+                while True:  # until NAO takes an action: the bridge is connected and has prepared it
+                    ready = script(Action("SetEyes", ("default",)), id=f"ready-{time.monotonic_ns()}")
+                    b.run(ready)
+                    if b.action(ready.id, 0, "started"):
+                        break
+                    assert time.monotonic() < deadline, b.events
+                    time.sleep(0.1)
+                b.robot.clearCalls()
+                yield b
+            finally:
+                session.close()
+
+
+NAOQI = {
+    "LookInDirection": "angleInterpolation",
+    "PointAt": "angleInterpolation",
+    "SetEyes": "fadeRGB",
+    "SayText": "say",
+}
+
+
+def test_under_a_two_thread_pool_actions_are_started_and_stopped_when_the_robot_does() -> None:
+    """With two workers in the robot's pool and its timed methods holding them, every action is reported
+    ``started`` when the robot began to run it (not before, and within 50 ms after), and a cancel stops
+    speech and motion on the robot within 150 ms, while the arms and speech would go on for seconds."""
+    timing = (
+        Action("LookInDirection", ("left",)),
+        Action("PointAt", ("up", "both")),
+        Action("SetEyes", ("happy",)),
+        Action("SayText", ("Hello there.",)),
+        Action("Pause", (200,)),
+        Action("LookInDirection", ("right",)),
+    )
+    with busy_nao(threads=2) as (_, url), bridged(url) as b:
+        assert b.run(script(*timing, id="timing")) == "finished", b.events
+        calls = b.calls(*NAOQI.values())
+        for index, action in enumerate(timing):
+            if action.name == "Pause":
+                continue
+            call = next(c for c in calls if c["method"] == NAOQI[action.name])
+            calls.remove(call)
+            started = b.action("timing", index, "started")
+            assert started is not None, b.events
+            lag = started.time.timestamp() - call["at"]  # > 0: reported after the robot began it
+            assert -0.005 < lag < 0.05, (index, action.name, lag)
+        time.sleep(1.5)  # the arms back at rest before the next script
+
+        b.robot.clearCalls()
+        long = script(
+            Action("SayText", (SAY * 2,)),
+            Action("PointAt", ("up", "both")),
+            Action("LookInDirection", ("left",)),
+            Action("SetEyes", ("love",)),
+            id="cancelled",
+        )
+        b.bus.publish(b.bus.keys.script("nao"), long)
+        assert wait_until(lambda: b.action("cancelled", 0, "started")), b.events
+        time.sleep(0.3)
+        cancelled = time.time()
+        b.bus.publish(b.bus.keys.cancel("nao"), Cancel(origin=ORIGIN, robot="nao"))
+        assert wait_until(lambda: b.final("cancelled")), b.events
+        assert b.final("cancelled") == "cancelled"
+        for method in ("stopAll", "killTasksUsingResources"):
+            (stop,) = b.calls(method)
+            assert stop["at"] - cancelled < 0.15, (method, stop["at"] - cancelled)
+        state = b.robot.state()
+        assert state["speaking"] == "" and state["queued"] == []
+
+
+def test_a_frozen_robot_fails_its_actions_and_does_not_act_on_them_when_it_resumes() -> None:
+    """The robot stops (SIGSTOP) for 5 s: no action is reported started meanwhile; each fails after the
+    start timeout, naming it; when the robot resumes and runs them, the bridge stops them there."""
+    with busy_nao(threads=2) as (proc, url), bridged(url) as b:
+        proc.send_signal(signal.SIGSTOP)
         try:
-
-            async def body() -> tuple[float, float]:
-                async with rig(url) as r:
-                    assert await asyncio.to_thread(r.client.wait_connected, 5.0)
-                    moves = (Action("LookInDirection", ("left",)), Action("PointAt", ("up", "both")))
-                    sent = time.time()
-                    status = await r.run(script(*moves, Action("SayText", ("Hello there.",))), timeout=20)
-                    assert status == "finished", r.events
-                    return sent, r.when(2, "started")
-
-            sent, reported = run(body())
+            frozen = script(Action("SayText", (SAY,)), Action("LookInDirection", ("left",)), id="frozen")
+            b.bus.publish(b.bus.keys.script("nao"), frozen)
+            assert wait_until(lambda: b.final("frozen"), 4.5), b.events
+            assert b.final("frozen") == "failed"
+            assert b.action("frozen", 0, "started") is None and b.action("frozen", 1, "started") is None
+            for index in (0, 1):
+                failed = b.action("frozen", index, "failed")
+                assert failed is not None and "did not start it within 2 s" in failed.error, b.events
+            time.sleep(max(0.0, 5.0 - (time.time() - frozen.time.timestamp())))
         finally:
-            started_event.signal.disconnect(link)
-            watcher.close()
-    (robot_started,) = heard
-    assert robot_started - sent > 0.4  # the say waited in the robot for a worker: the pool is real
-    assert -0.01 < reported - robot_started < 0.1  # reported as NAO started it, not as it was sent
+            proc.send_signal(signal.SIGCONT)
+        assert wait_until(lambda: b.calls("stopAll") and b.calls("killTasksUsingResources"), 5), b.calls()
+        said = b.calls("say")[0]["at"]
+        assert b.calls("stopAll")[0]["at"] - said < 0.5
+        assert wait_until(lambda: b.robot.state()["speaking"] == "", 1.0)
+        assert b.run(script(Action("SetEyes", ("happy",)), id="after")) == "finished"  # and it serves on
+
+
+def test_an_action_past_its_own_time_is_stopped_on_the_robot_and_fails() -> None:
+    """A robot five times slower than the bridge expects: speech and a look each fail once past their
+    own time (2 x their duration + 1 s), and are stopped on the robot then, not left running."""
+    with simulator_process("--scale", "5") as (_, url), bridged(url) as b:
+        slow = script(Action("SayText", ("Hello there.",)), Action("LookInDirection", ("left",)), id="slow")
+        sent = time.time()
+        assert b.run(slow, timeout=15) == "failed", b.events
+        spoken, looked = b.action("slow", 0, "failed"), b.action("slow", 1, "failed")
+        assert (
+            spoken is not None and "no end within 2.6 s" in spoken.error and "stopped on NAO" in spoken.error
+        )
+        assert looked is not None and "no end within 2.2 s" in looked.error
+        (stop_all,) = b.calls("stopAll")
+        (kill,) = b.calls("killTasksUsingResources")
+        assert 2.6 <= stop_all["at"] - sent < 3.4 and 2.2 <= kill["at"] - sent < 3.0
+        assert kill["args"][0] == ["HeadYaw", "HeadPitch"]
+        state = b.robot.state()
+        assert state["speaking"] == ""  # it would have spoken 4 s
+        assert abs(state["joints"]["HeadYaw"] - math.radians(30)) > 0.05  # stopped on its way
+
+
+def test_speech_stopped_by_someone_else_is_reported_interrupted() -> None:
+    with simulator_process() as (_, url), bridged(url) as b:
+        b.bus.publish(b.bus.keys.script("nao"), script(Action("SayText", (SAY * 2,)), id="talk"))
+        assert wait_until(lambda: b.action("talk", 0, "started")), b.events
+        b.service("ALTextToSpeech").stopAll()  # another client (a tablet, Choregraphe) silences NAO
+        assert wait_until(lambda: b.final("talk")), b.events
+        assert b.final("talk") == "interrupted"
+        interrupted = b.action("talk", 0, "interrupted")
+        assert interrupted is not None and "TextInterrupted" in interrupted.reason
+        assert b.action("talk", 0, "completed") is None
+        assert b.run(script(Action("SayText", ("Hi.",)), id="next")) == "finished"  # what follows runs

@@ -4,10 +4,22 @@
     client.start()                                   # connects in the background, and again after a loss
     done = client.call("ALTextToSpeech", "say", "Hello")   # a concurrent.futures.Future
     done.result()                                    # when NAO has said it (NaoCallError if it failed)
+    task = client.post("ALTextToSpeech", "say", "Hello")   # the same, as a task of NAO's own
+    task.started.result(), task.done.result()        # its id once NAO started it; when it ended
+    client.stop("ALTextToSpeech", "stopAll")         # on the session kept for stops
 
 Every call is asynchronous (qi's ``_async=True``): its future is the call's completion as NAOqi reports
 it, so a blocking NAOqi method (``say``, ``angleInterpolation``, ``fadeRGB``) completes when the robot is
 done. Nothing outside this module sees qi: futures are ``concurrent.futures.Future``.
+
+A blocking method called so holds one of the robot's qi worker threads until it is done (libqi runs
+every call on its thread pool, and "blocking in these threads impacts the whole system": a busy robot's
+calls then wait inside it for a worker, stops included). :meth:`NaoClient.post` starts the method as
+a task instead, NAOqi's ``post`` (every NAOqi module's ``pCall(method, args…)``, answered with the
+task's id once it started), and follows its end with ``wait(id)``, which answers with a future and
+holds no worker; so its ``started`` is when the robot started it and nothing of ours sits in the pool.
+Stops go through a second session (:meth:`NaoClient.stop`), so they never queue behind our own calls on
+the first one.
 
 Losing the session (the robot reboots, the network drops, the simulator stops) fails every pending
 call with :class:`NaoCallError` and every new one with :class:`NaoUnavailable` at once, while a keeper
@@ -34,7 +46,12 @@ from shared.backoff import Backoff
 log = logs.get_logger("nao_bridge.client")
 
 REQUIRED: Final = ("ALTextToSpeech", "ALMotion", "ALLeds", "ALRobotPosture", "ALMemory")
-EVENTS: Final = ("ALTextToSpeech/TextStarted",)  # ALMemory events the client follows (see next_event)
+EVENTS: Final = (  # ALMemory events the client follows (see next_event)
+    "ALTextToSpeech/TextStarted",
+    "ALTextToSpeech/TextDone",
+    "ALTextToSpeech/TextInterrupted",
+)
+STOPPING: Final = ("ALTextToSpeech", "ALMotion", "ALLeds")  # the services the stop session reaches
 OPTIONAL: Final = ("ALAutonomousLife",)  # a robot has it; a bare NAOqi may not
 
 
@@ -44,6 +61,16 @@ class NaoUnavailable(ConnectionError):
 
 class NaoCallError(RuntimeError):
     """NAOqi answered a call with an error, or the session was lost before it answered."""
+
+
+@dataclass(frozen=True, slots=True)
+class Posted:
+    """A method NAO runs as a task (:meth:`NaoClient.post`): ``started`` gets the task's id once NAO
+    started it, ``done`` NAOqi's answer once it ended; both fail with :class:`NaoCallError`."""
+
+    what: str
+    started: Future[int]
+    done: Future[Any]
 
 
 class Calls(Protocol):
@@ -64,6 +91,9 @@ class Link:
     session: Any
     proxies: dict[str, Any]
     watch: int | None = None  # the link of our callback on the session's ``disconnected`` signal
+    stopper: Any = None  # the second session, for stops only
+    stop_proxies: dict[str, Any] = field(default_factory=dict)
+    stop_watch: int | None = None
     held: weakref.WeakSet[Callable[..., None]] = field(default_factory=weakref.WeakSet)
     subscribed: list[tuple[Any, int]] = field(default_factory=list)  # (ALMemory subscriber, signal link)
 
@@ -79,6 +109,46 @@ class Link:
             raise NaoCallError(f"{what}: {_first_line(err)}") from None
         return _future(pending, what, self.held)
 
+    def post(self, service: str, method: str, *args: Any) -> Posted:
+        """Start ``service.method(*args)`` as a NAO task; see :meth:`NaoClient.post`."""
+        what = f"{service}.{method}"
+        proxy = self.proxies.get(service)
+        if proxy is None:
+            raise NaoUnavailable(f"{what}: NAO at {self.url} has no {service}")
+        try:
+            pending = proxy.pCall(method, *args, _async=True)
+        except (RuntimeError, AttributeError) as err:
+            raise NaoCallError(f"{what}: {_first_line(err)}") from None
+        started = _future(pending, what, self.held)
+        done: Future[Any] = Future()
+
+        def follow(task: Future[int]) -> None:  # on a qi thread, once NAO answered the pCall
+            error = task.exception()
+            if error is not None:
+                done.set_exception(error)
+                return
+            try:
+                ended = _future(proxy.wait(task.result(), _async=True), what, self.held)
+            except RuntimeError as err:  # the session went meanwhile
+                done.set_exception(NaoCallError(f"{what}: {_first_line(err)}"))
+                return
+            ended.add_done_callback(lambda f: _copy(f, done))
+
+        started.add_done_callback(follow)
+        return Posted(what, started, done)
+
+    def stop(self, service: str, method: str, *args: Any) -> Future[Any]:
+        """Call ``service.method(*args)`` through the stop session; see :meth:`NaoClient.stop`."""
+        what = f"{service}.{method}"
+        proxy = self.stop_proxies.get(service)
+        if proxy is None:
+            raise NaoUnavailable(f"{what}: NAO at {self.url} has no {service}")
+        try:
+            pending = getattr(proxy, method)(*args, _async=True)
+        except (RuntimeError, AttributeError) as err:
+            raise NaoCallError(f"{what}: {_first_line(err)}") from None
+        return _future(pending, what, self.held)
+
     def has(self, service: str) -> bool:
         return service in self.proxies
 
@@ -87,6 +157,12 @@ class Link:
         if self.watch is not None:
             self.session.disconnected.disconnect(self.watch)
             self.watch = None
+        if self.stopper is not None:
+            if self.stop_watch is not None:
+                self.stopper.disconnected.disconnect(self.stop_watch)
+                self.stop_watch = None
+            _close(self.stopper)
+            self.stop_proxies.clear()
         for subscriber, link in self.subscribed:
             with contextlib.suppress(RuntimeError):  # the session is gone: nothing to disconnect from
                 subscriber.signal.disconnect(link)
@@ -150,6 +226,22 @@ class NaoClient:
             raise NaoUnavailable(f"{service}.{method}: NAO at {self.url} is not connected (reconnecting)")
         return link.call(service, method, *args)
 
+    def post(self, service: str, method: str, *args: Any) -> Posted:
+        """Start ``service.method(*args)`` as a task of NAO's own (``pCall``), followed by ``wait(id)``:
+        neither holds a worker thread of the robot while the method runs. Raises as :meth:`call` does."""
+        link = self._link
+        if link is None:
+            raise NaoUnavailable(f"{service}.{method}: NAO at {self.url} is not connected (reconnecting)")
+        return link.post(service, method, *args)
+
+    def stop(self, service: str, method: str, *args: Any) -> Future[Any]:
+        """:meth:`call` through the session kept for stops (``stopAll``, ``killTasksUsingResources``),
+        on which nothing else is ever sent."""
+        link = self._link
+        if link is None:
+            raise NaoUnavailable(f"{service}.{method}: NAO at {self.url} is not connected (reconnecting)")
+        return link.stop(service, method, *args)
+
     def call_sync(self, service: str, method: str, *args: Any, timeout: float = 30.0) -> Any:
         """:meth:`call` and wait for its answer."""
         return self.call(service, method, *args).result(timeout)
@@ -196,6 +288,10 @@ class NaoClient:
             link.proxies = {name: session.service(name) for name in REQUIRED}
             link.proxies |= {name: session.service(name) for name in OPTIONAL if _offers(session, name)}
             link.watch = session.disconnected.connect(self._watch(link))
+            link.stopper = qi.Session()
+            link.stopper.connect(self.url)
+            link.stop_proxies = {name: link.stopper.service(name) for name in STOPPING}
+            link.stop_watch = link.stopper.disconnected.connect(self._watch(link))
             if self.on_connect is not None:  # before anyone else may call through the session
                 self.on_connect(link)
             for name in EVENTS:  # and the events followed, before any call that raises them
@@ -207,7 +303,7 @@ class NaoClient:
         with self._change:
             self._link = link
             self._change.notify_all()
-        if not session.isConnected():  # lost before it was installed: _on_lost ignored it
+        if not (session.isConnected() and link.stopper.isConnected()):  # lost before it was installed
             self._lost.set()
             return
         log.info("connected to NAO", url=self.url, services=sorted(link.proxies))
@@ -266,6 +362,14 @@ def _future(pending: Any, what: str, held: weakref.WeakSet[Callable[..., None]])
     held.add(settle)
     pending.addCallback(settle)
     return future
+
+
+def _copy(source: Future[Any], target: Future[Any]) -> None:
+    error = source.exception()
+    if error is not None:
+        target.set_exception(error)
+    else:
+        target.set_result(source.result())
 
 
 def _offers(session: Any, name: str) -> bool:

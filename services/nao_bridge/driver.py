@@ -1,17 +1,28 @@
 """NAO as the shared script runner drives it: the :class:`~shared.script_runner.Driver` for NAOqi.
 
-Each action method maps the action (``mapping.py``), sends its NAOqi calls through the client and returns
-their completion: the calls' futures, so speech is done when ``say`` returns and motion when
-``angleInterpolation`` reaches its last keyframe. The method returns (and the runner reports the action
-``started``) when the robot started it, where NAOqi tells: speech on ``ALTextToSpeech/TextStarted``
-(a robot whose worker threads are all busy may queue a ``say`` for a while), or when ``say`` returned
-or failed if that comes first; a motion or an LED fade once the call went out on a live session (NAOqi
-tells nothing sooner than the result). No session: :class:`DriverError` at once, naming the reconnect.
-A call NAOqi answers with an error, or that the session loss cuts off, fails the action's completion.
+Each action method maps the action (``mapping.py``) and starts its NAOqi call as a task of the robot's
+own (``NaoClient.post``: NAOqi's ``pCall``, then ``wait(id)``), so no call of the bridge holds one of the
+robot's worker threads while it runs, and a busy robot's pool never delays what follows or a stop. The
+method returns (and the runner reports the action ``started``) when the robot started it: a motion or an
+LED fade once NAO answered the ``pCall`` with its task's id; speech once NAO also raised
+``ALTextToSpeech/TextStarted`` (the text may wait behind other speech), or when it ended if that comes
+first. The returned completion is the task's end (``say`` spoken, ``angleInterpolation`` at its last
+keyframe, ``fadeRGB`` done). No session: :class:`DriverError` at once, naming the reconnect. A call
+NAOqi answers with an error, or that the session loss cuts off, fails the action; nothing is sent twice.
+
+Timeouts, from the action itself: NAO has :data:`START_TIMEOUT` to start it (answer its ``pCall``); a
+started action has its own duration (``mapping``'s ``seconds``: the motion's or the fade's time, the
+speech's length at the rate the bridge assumes) times :data:`TIME_MARGIN` plus :data:`TIME_SLACK` to end.
+Past either, the action fails naming the limit, and it is stopped on the robot: at once if it is running,
+or as soon as NAO starts it if it had not yet (a robot that froze and resumes does not then act on it).
+The stop of a timed-out action is its channel's: ``stopAll`` for speech, ``killTasksUsingResources``
+on the command's joints for a motion, the task's ``stop`` for a fade.
 
 ``stop_speech`` is ``ALTextToSpeech.stopAll()``; ``stop_motion`` kills the motion tasks on the head and
-arms (``ALMotion.killTasksUsingResources``), leaving walking and balance alone. An action cut short by
-either completes with :class:`Interrupted`. ``TiltHead`` is substituted (``mapping.TILT_DESCRIPTION``).
+arms (``ALMotion.killTasksUsingResources``), leaving walking and balance alone; both go through the
+client's stop session. An action cut short by either completes with :class:`Interrupted`, and so does
+speech that someone else stopped (NAO raised ``ALTextToSpeech/TextInterrupted`` rather than ``TextDone``
+and the bridge had not stopped it). ``TiltHead`` is substituted (``mapping.TILT_DESCRIPTION``).
 
 :func:`prepare` readies a freshly connected robot: stiff joints (``wakeUp``), BasicAwareness off where
 autonomous life exists (it turns the head toward people and would fight every gaze command), and an
@@ -21,12 +32,12 @@ optional posture.
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from concurrent.futures import Future
 from typing import Any, Final, Protocol
 
 from services.nao_bridge import mapping
-from services.nao_bridge.client import Calls, NaoCallError, NaoUnavailable
+from services.nao_bridge.client import Calls, NaoCallError, NaoUnavailable, Posted
 from services.nao_bridge.joints import CHAINS, LIMITS
 from shared import logs
 from shared.robot_limits import Limits
@@ -39,11 +50,22 @@ SUBSTITUTIONS: Final = {"TiltHead": Substitution(mapping.TILT_DESCRIPTION, mappi
 MOVING: Final = [*CHAINS["Head"], *CHAINS["LArm"], *CHAINS["RArm"]]  # what stop_motion stops
 PREPARE_TIMEOUT: Final = 30.0
 SPEECH_STARTED: Final = "ALTextToSpeech/TextStarted"
-START_WAIT: Final = 10.0  # s to wait for speech to start before reporting it started anyway
+SPEECH_DONE: Final = "ALTextToSpeech/TextDone"
+SPEECH_INTERRUPTED: Final = "ALTextToSpeech/TextInterrupted"
+START_TIMEOUT: Final = 2.0  # s for NAO to answer an action's pCall (to start it)
+SPEAK_WAIT: Final = 10.0  # s from the pCall's answer to TextStarted before speech counts as started anyway
+TIME_MARGIN: Final = 2.0  # a started action may take this many times its own duration ...
+TIME_SLACK: Final = 1.0  # ... plus this many seconds, before it is stopped and failed
+STOP_TIMEOUT: Final = 2.0  # s for NAO to answer a stop
+END_EVENT_WAIT: Final = 0.5  # s after speech ended for its TextDone / TextInterrupted to arrive
 
 
 class Robot(Calls, Protocol):
-    """What the driver drives: NAO's calls, and its ALMemory events (``NaoClient.next_event``)."""
+    """What the driver drives: NAO's calls and tasks, its stop session and ALMemory events."""
+
+    def post(self, service: str, method: str, *args: Any) -> Posted: ...
+
+    def stop(self, service: str, method: str, *args: Any) -> Future[Any]: ...
 
     def next_event(self, name: str) -> Future[Any]: ...
 
@@ -72,22 +94,26 @@ class NaoDriver:
         commands = mapping.say(text)
         if not commands:
             return done_now()
-        started = asyncio.wrap_future(self.client.next_event(SPEECH_STARTED))  # asked before the say
-        done = asyncio.ensure_future(self._send(commands, "speech"))
-        try:
-            await asyncio.wait([started, done], timeout=START_WAIT, return_when=asyncio.FIRST_COMPLETED)
-        finally:
-            started.cancel()
-        return done
+        (command,) = commands
+        # asked before the call that raises them
+        spoken, ended, cut = (
+            self.client.next_event(e) for e in (SPEECH_STARTED, SPEECH_DONE, SPEECH_INTERRUPTED)
+        )
+        stops = self._stops["speech"]
+        task = self._post(command)
+        await self._started(task, command)
+        heard, over = asyncio.wrap_future(spoken), asyncio.shield(asyncio.wrap_future(task.done))
+        await asyncio.wait([heard, over], timeout=SPEAK_WAIT, return_when=asyncio.FIRST_COMPLETED)
+        return self._speech_end(task, command, stops, ended, cut)
 
     async def point_at(self, direction: str, arm: str) -> Done:
-        return self._send((_mapped(mapping.point, direction, arm),), "motion")
+        return await self._act(_mapped(mapping.point, direction, arm), "motion")
 
     async def look_in_direction(self, direction: str) -> Done:
-        return self._send((_mapped(mapping.look, direction),), "motion")
+        return await self._act(_mapped(mapping.look, direction), "motion")
 
     async def set_eyes(self, emotion: str) -> Done:
-        return self._send((_mapped(mapping.eyes, emotion),), "leds")
+        return await self._act(_mapped(mapping.eyes, emotion), "leds")
 
     async def tilt_head(self, side: str, amount: str) -> Done:
         raise DriverError("NAO has no head roll: TiltHead is substituted, never sent")
@@ -95,43 +121,98 @@ class NaoDriver:
     # ---- stops -------------------------------------------------------------------------------------
     async def stop_speech(self) -> None:
         self._stops["speech"] += 1
-        await self._now("ALTextToSpeech", "stopAll")
+        await self._stop("ALTextToSpeech", "stopAll")
 
     async def stop_motion(self) -> None:
         self._stops["motion"] += 1
-        await self._now("ALMotion", "killTasksUsingResources", MOVING)
+        await self._stop("ALMotion", "killTasksUsingResources", MOVING)
 
     # ---- inside ------------------------------------------------------------------------------------
-    def _send(self, commands: Sequence[mapping.Command], channel: str) -> Done:
-        """Send ``commands`` in order; their completion, which :class:`Interrupted` if ``channel`` stops."""
-        if not commands:
-            return done_now()
-        calls = [command.call() for command in commands]
-        pending = [(call, self._start(call)) for call in calls]
-        return self._completion(pending, channel, self._stops[channel])
+    async def _act(self, command: mapping.Move | mapping.Fade, channel: str) -> Done:
+        stops = self._stops[channel]
+        task = self._post(command)
+        await self._started(task, command)
+        return self._end(task, command, channel, stops)
 
-    def _start(self, call: mapping.Call) -> Future[Any]:
+    def _post(self, command: mapping.Command) -> Posted:
+        call = command.call()
         try:
-            return self.client.call(call.service, call.method, *call.args)
+            return self.client.post(call.service, call.method, *call.args)
         except (NaoUnavailable, NaoCallError) as err:
             raise DriverError(str(err)) from None
 
-    async def _completion(
-        self, pending: Sequence[tuple[mapping.Call, Future[Any]]], channel: str, stops: int
+    async def _started(self, task: Posted, command: mapping.Command) -> None:
+        """Return once NAO started ``task``; past :data:`START_TIMEOUT`, fail, and stop it when it starts."""
+        try:
+            await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(task.started)), START_TIMEOUT)
+        except TimeoutError:
+            task.started.add_done_callback(lambda started: self._stop_late(started, task, command))
+            raise DriverError(
+                f"{task.what}: NAO did not start it within {START_TIMEOUT:g} s; it is stopped if it starts later"
+            ) from None
+        except NaoCallError as err:
+            raise DriverError(str(err)) from None
+
+    async def _end(self, task: Posted, command: mapping.Command, channel: str, stops: int) -> None:
+        """The task's end, within its time limit (past it: stopped on the robot, and failed)."""
+        limit = command.seconds * TIME_MARGIN + TIME_SLACK
+        try:
+            await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(task.done)), limit)
+        except TimeoutError:
+            await self._stop_command(task, command)
+            raise DriverError(
+                f"{task.what}: no end within {limit:.1f} s (it takes {command.seconds:.1f} s); stopped on NAO"
+            ) from None
+        except NaoCallError as err:
+            raise DriverError(str(err)) from None
+        if self._stops[channel] != stops:
+            raise Interrupted(f"{task.what}: stopped")
+
+    async def _speech_end(
+        self, task: Posted, command: mapping.Say, stops: int, ended: Future[Any], cut: Future[Any]
     ) -> None:
-        for call, future in pending:
-            try:
-                await asyncio.wrap_future(future)
-            except NaoCallError as err:
-                raise DriverError(str(err)) from None
-            if self._stops[channel] != stops:
-                raise Interrupted(f"{call.service}.{call.method}: stopped")
+        await self._end(task, command, "speech", stops)
+        # the say returns the same whether spoken to the end or stopped: the events tell which
+        waits = [asyncio.wrap_future(ended), asyncio.wrap_future(cut)]
+        await asyncio.wait(waits, timeout=END_EVENT_WAIT, return_when=asyncio.FIRST_COMPLETED)
+        if cut.done() and not ended.done():
+            raise Interrupted(f"{task.what}: stopped on NAO by someone else ({SPEECH_INTERRUPTED})")
 
-    async def _now(self, service: str, method: str, *args: Any) -> None:
+    async def _stop(self, service: str, method: str, *args: Any) -> None:
         try:
-            await asyncio.wrap_future(self.client.call(service, method, *args))
+            stopping = asyncio.wrap_future(self.client.stop(service, method, *args))
+            await asyncio.wait_for(stopping, STOP_TIMEOUT)
         except (NaoUnavailable, NaoCallError) as err:
             raise DriverError(str(err)) from None
+        except TimeoutError:
+            raise DriverError(f"{service}.{method}: NAO did not answer within {STOP_TIMEOUT:g} s") from None
+
+    async def _stop_command(self, task: Posted, command: mapping.Command) -> None:
+        """Stop one command on the robot (a timed-out one); a stop that fails is logged, not raised."""
+        try:
+            await self._stop(*_stop_of(task, command))
+        except DriverError as err:
+            log.error("cannot stop a timed-out action on NAO", call=task.what, error=str(err))
+
+    def _stop_late(self, started: Future[int], task: Posted, command: mapping.Command) -> None:
+        """On a qi thread: NAO started a task the driver gave up on; stop it now (no waiting here)."""
+        if started.exception() is not None:
+            return  # it never ran
+        try:
+            self.client.stop(*_stop_of(task, command))
+        except (NaoUnavailable, NaoCallError) as err:
+            log.error("cannot stop a late action on NAO", call=task.what, error=str(err))
+        else:
+            log.warning("stopped an action NAO started after its start timeout", call=task.what)
+
+
+def _stop_of(task: Posted, command: mapping.Command) -> tuple[Any, ...]:
+    """The stop call (service, method, args…) for ``command``'s task, whose id ``task.started`` holds."""
+    if isinstance(command, mapping.Say):
+        return ("ALTextToSpeech", "stopAll")
+    if isinstance(command, mapping.Move):
+        return ("ALMotion", "killTasksUsingResources", list(command.names))
+    return ("ALLeds", "stop", task.started.result())
 
 
 def prepare(calls: Calls, posture: str | None = None) -> None:

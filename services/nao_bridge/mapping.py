@@ -14,8 +14,11 @@ One frame for every robot: left and right are the robot's own. NAO's axes alread
 | `TiltHead side amount` | **substituted**: NAO has no head roll | `LookInDirection lowerLeft` (side `left`) / `lowerRight` (`right`), small and large alike: the head turns 30° to that side and dips 23° (the runner reports `substituted`, then the look's own events) |
 | `Pause ms` | none: the script runner waits | |
 
-Completion: each call's future (``say`` returns when spoken, ``angleInterpolation`` at its last keyframe,
-``fadeRGB`` when the fade is done).
+Completion: each call's end (``say`` when spoken, ``angleInterpolation`` at its last keyframe,
+``fadeRGB`` when the fade is done). Each command's ``seconds`` is how long it should take: the motion's
+and the fade's own time, and for speech its length at :data:`SPEECH_CHARS_PER_SECOND` (15 characters a
+second at NAOqi's default speed: the bridge's assumption, which the simulated NAO shares; the NAOqi
+reference gives no rate), from which the driver derives each action's timeout.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from shared.messages import Action
 
 T = TypeVar("T")
 
+SPEECH_CHARS_PER_SECOND: Final = 15.0  # at NAOqi's default speed (100): the bridge's assumption, see below
 HEAD_S: Final = 0.6
 ARM_S: Final = 1.2
 FADE_S: Final = 0.3
@@ -102,6 +106,11 @@ class Say:
     """``ALTextToSpeech.say(text)``."""
 
     text: str
+
+    @property
+    def seconds(self) -> float:
+        """How long NAO takes to say it, at :data:`SPEECH_CHARS_PER_SECOND` (a timeout's basis, not a promise)."""
+        return len(self.text) / SPEECH_CHARS_PER_SECOND
 
     def call(self) -> Call:
         return Call("ALTextToSpeech", "say", (self.text,))

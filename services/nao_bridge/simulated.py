@@ -1,7 +1,7 @@
 """NAO run simulated, as ``sar compare`` and the benchmarks run it: the harness's :class:`SimulatedRobot`.
 
 Its driver is the bridge's own (``NaoDriver`` over ``NaoClient``) against the simulated NAO, which speaks
-qi; every NAOqi call is noted as ``Service.method(args)``. The simulator's speech and motion run at
+qi; every NAOqi call is noted as ``Service.method(args)`` (a posted one, and a stop, as the method it runs). The simulator's speech and motion run at
 ``scale`` of their real time.
 """
 
@@ -28,6 +28,14 @@ class NotedCalls:
     def call(self, service: str, method: str, *args: Any) -> Future[Any]:
         self.note(f"{service}.{method}({', '.join(map(repr, args))})")
         return self.client.call(service, method, *args)
+
+    def post(self, service: str, method: str, *args: Any) -> Any:
+        self.note(f"{service}.{method}({', '.join(map(repr, args))})")
+        return self.client.post(service, method, *args)
+
+    def stop(self, service: str, method: str, *args: Any) -> Future[Any]:
+        self.note(f"{service}.{method}({', '.join(map(repr, args))})")
+        return self.client.stop(service, method, *args)
 
     def has(self, service: str) -> bool:
         return self.client.has(service)
