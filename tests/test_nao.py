@@ -723,6 +723,15 @@ def test_the_bridge_process_keeps_serving_through_a_lost_session() -> None:
                 sim.stop()
                 sim = start_simulator(port, config)
                 send_until_finished(Action("SetEyes", ("happy",)))
+                # nothing is sent twice: the phrase cut off by the loss is not said by the robot that came back
+                watcher = qi.Session()
+                watcher.connect(f"tcp://127.0.0.1:{port}")
+                try:
+                    received = watcher.service("SARSimulator").calls()
+                finally:
+                    watcher.close()
+                assert [c["args"] for c in received if c["method"] == "say"] == []
+                assert [c["method"] for c in received if c["method"] == "fadeRGB"]
         finally:
             sim.stop()
 
@@ -830,8 +839,9 @@ NAOQI = {
 
 def test_under_a_two_thread_pool_actions_are_started_and_stopped_when_the_robot_does() -> None:
     """With two workers in the robot's pool and its timed methods holding them, every action is reported
-    ``started`` when the robot began to run it (not before, and within 50 ms after), and a cancel stops
-    speech and motion on the robot within 150 ms, while the arms and speech would go on for seconds."""
+    ``started`` when the robot began to run it (not before, and within 50 ms after), a cancel stops
+    speech and motion on the robot within 150 ms, while the arms and speech would go on for seconds, and
+    an action that must wait for a worker other clients hold is reported started when it got one."""
     timing = (
         Action("LookInDirection", ("left",)),
         Action("PointAt", ("up", "both")),
@@ -874,6 +884,28 @@ def test_under_a_two_thread_pool_actions_are_started_and_stopped_when_the_robot_
             assert stop["at"] - cancelled < 0.15, (method, stop["at"] - cancelled)
         state = b.robot.state()
         assert state["speaking"] == "" and state["queued"] == []
+        time.sleep(1.5)
+
+        # another client's blocking moves hold both workers for 1.2 s: the bridge's call waits inside the
+        # robot for one, and is reported started when the robot began it, not when it was sent
+        b.robot.clearCalls()
+        motion = b.service("ALMotion")
+        held = [
+            motion.angleInterpolation([joint], [[-0.5]], [[1.2]], True, _async=True)
+            for joint in ("LShoulderPitch", "RShoulderPitch")
+        ]
+        # (asking the robot whether they run would wait for a worker too: they were sent first, directly)
+        sent = time.time()
+        assert b.run(script(Action("SetEyes", ("thinking",)), id="queued")) == "finished", b.events
+        for future in held:
+            future.value()
+        moves = b.calls("angleInterpolation")
+        (fade,) = b.calls("fadeRGB")
+        started = b.action("queued", 0, "started")
+        assert started is not None
+        assert len(moves) == 2 and all(m["at"] < fade["at"] for m in moves)
+        assert fade["at"] - sent > 0.9  # it waited in the robot for a worker: the pool is real
+        assert -0.005 < started.time.timestamp() - fade["at"] < 0.05
 
 
 def test_a_frozen_robot_fails_its_actions_and_does_not_act_on_them_when_it_resumes() -> None:

@@ -17,6 +17,7 @@ from shared.script_runner import (
     Done,
     Driver,
     DriverError,
+    Interrupted,
     LoopClock,
     ManualClock,
     ScriptRunner,
@@ -45,6 +46,7 @@ class FakeDriver:
         self.fail: dict[str, str] = {}  # method → error on sending
         self.hang: set[str] = set()  # methods whose completion never comes
         self.slow: dict[str, float] = {}  # method → seconds the robot takes to take the command
+        self.cut: set[str] = set()  # methods the robot cuts short itself (someone else stopped them)
 
     async def _reply(self, method: str) -> None:
         if method in self.slow:
@@ -60,6 +62,8 @@ class FakeDriver:
         if method in self.hang:
             await asyncio.Event().wait()
         await self.clock.sleep(seconds)
+        if method in self.cut:
+            raise Interrupted(f"{method}: stopped on the robot by someone else")
 
     async def say_text(self, text: str) -> Done:
         self._record(f"say_text({text})")
@@ -412,6 +416,19 @@ def test_a_completion_that_never_comes_fails_after_the_timeout() -> None:
     failed = [e for e in b.action_events() if e.status == "failed"]
     assert failed and "no completion reported within 10 s" in failed[0].error
     assert (10, "s1", "failed") in b.scripts()
+
+
+def test_an_action_the_robot_cut_short_by_itself_is_interrupted_and_so_is_its_script() -> None:
+    async def body(b: Bench) -> None:
+        b.driver.cut.add("say_text")
+        b.runner.submit(script(say("a b c"), LOOK, id="s1"))
+        await b.clock.advance(2)
+
+    b = run(body)
+    statuses = {(e.index, e.status): e for e in b.action_events()}
+    assert (0, "completed") not in statuses and (1, "completed") in statuses
+    assert "someone else" in statuses[0, "interrupted"].reason
+    assert b.scripts()[-1][1:] == ("s1", "interrupted")
 
 
 def test_speech_that_fails_to_send_does_not_block_later_speech() -> None:
