@@ -61,6 +61,11 @@ SOURCES = (
         "every behaviour on both simulated robots: how far apart their actions start",
     ),
     Source(
+        "nao_pool.md",
+        "benchmarks/nao_pool.py",
+        "NAO with a two-thread pool: actions reaching the robot against their `started` events, cancel to stop",
+    ),
+    Source(
         "secure_e2e.md",
         "benchmarks/secure_e2e.py",
         "intent to script with TLS, authentication and access control on and off, beside the bare Zenoh floor",
