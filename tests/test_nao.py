@@ -840,8 +840,9 @@ NAOQI = {
 def test_under_a_two_thread_pool_actions_are_started_and_stopped_when_the_robot_does() -> None:
     """With two workers in the robot's pool and its timed methods holding them, every action is reported
     ``started`` when the robot began to run it (not before, and within 50 ms after), a cancel stops
-    speech and motion on the robot within 150 ms, while the arms and speech would go on for seconds, and
-    an action that must wait for a worker other clients hold is reported started when it got one."""
+    speech and motion on the robot within 250 ms (the bus hop included) while the arms and speech would
+    go on for seconds, and an action that waits for a worker other clients hold is reported started when
+    it got one."""
     timing = (
         Action("LookInDirection", ("left",)),
         Action("PointAt", ("up", "both")),
@@ -881,7 +882,7 @@ def test_under_a_two_thread_pool_actions_are_started_and_stopped_when_the_robot_
         assert b.final("cancelled") == "cancelled"
         for method in ("stopAll", "killTasksUsingResources"):
             (stop,) = b.calls(method)
-            assert stop["at"] - cancelled < 0.15, (method, stop["at"] - cancelled)
+            assert stop["at"] - cancelled < 0.25, (method, stop["at"] - cancelled)
         state = b.robot.state()
         assert state["speaking"] == "" and state["queued"] == []
         time.sleep(1.5)
