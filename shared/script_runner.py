@@ -63,6 +63,11 @@ vocabularies, plus ``stop_speech`` and ``stop_motion``; for the ontology's actio
 - The returned :data:`Done` resolves when the robot reports the action complete, or raises
   :class:`DriverError` if the robot reports a failure. It may raise :class:`Interrupted` after a stop.
 - ``left``/``right`` are the robot's own (its left arm, turning to its left), whatever the robot's API calls them.
+- Optionally, ``time_limit(action) -> float | None``: how long the robot may take to complete ``action``
+  once started, past which the driver itself stops it on the robot and fails it (derived from the
+  action: speech length, motion time). The runner then waits that long plus ``DRIVER_GRACE`` before its
+  own ``action_timeout`` verdict, where that is longer (a long phrase is not failed at 60 s while the
+  robot keeps talking).
 - Optionally, ``prepare(actions)`` (not async; it must not block): the runner calls it with a script's
   ``actionList`` when the script starts, before any action is due, so a driver may ready in the
   background what takes the robot long to take (a sound to upload); the actions come when due as ever.
@@ -117,6 +122,9 @@ def driven(ontology: onto.Ontology | None = None) -> dict[str, onto.RobotAction]
 
 
 SHUTDOWN: Final = "shutdown"
+DRIVER_GRACE: Final = (
+    5.0  # s the runner waits past a driver's own time limit (``time_limit``) for its verdict
+)
 DUPLICATE: Final = "duplicate: a script with this id was accepted already; it is not run again"
 
 
@@ -600,13 +608,19 @@ class ScriptRunner:
             raise DriverError(_describe(err)) from err
 
     async def _bounded(self, done: Done, call: Action) -> None:
-        """Await ``done``, failing if the robot reports nothing within ``action_timeout``."""
+        """Await ``done``, failing if the robot reports nothing within ``action_timeout`` (or, for an
+        action the driver bounds itself, past the driver's limit and :data:`DRIVER_GRACE`)."""
+        timeout = self.action_timeout
+        own = getattr(self.driver, "time_limit", None)
+        limit = own(call) if own is not None else None
+        if limit is not None:  # the driver stops the action on the robot at its limit: let it come first
+            timeout = max(timeout, limit + DRIVER_GRACE)
         waiter = asyncio.ensure_future(done)
-        timer = asyncio.ensure_future(self.clock.sleep(self.action_timeout))
+        timer = asyncio.ensure_future(self.clock.sleep(timeout))
         try:
             finished, _ = await asyncio.wait({waiter, timer}, return_when=asyncio.FIRST_COMPLETED)
             if waiter not in finished:
-                raise DriverError(f"{call.name}: no completion reported within {self.action_timeout:g} s")
+                raise DriverError(f"{call.name}: no completion reported within {timeout:g} s")
             waiter.result()
         finally:
             waiter.cancel()

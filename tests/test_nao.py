@@ -965,3 +965,14 @@ def test_speech_stopped_by_someone_else_is_reported_interrupted() -> None:
         assert interrupted is not None and "TextInterrupted" in interrupted.reason
         assert b.action("talk", 0, "completed") is None
         assert b.run(script(Action("SayText", ("Hi.",)), id="next")) == "finished"  # what follows runs
+
+
+def test_each_actions_time_limit_comes_from_the_action() -> None:
+    """What the driver tells the runner (``time_limit``): the action's own time x 2 + 1 s, and the stop's
+    answer (2 s), so a phrase of 1,000 characters (67 s at 15 a second) is not cut at the runner's 60 s."""
+    driver = NaoDriver(Recording())
+    assert driver.time_limit(Action("SayText", ("x" * 1000,))) == pytest.approx(1000 / 15 * 2 + 3)
+    assert driver.time_limit(Action("LookInDirection", ("left",))) == pytest.approx(0.6 * 2 + 3)
+    assert driver.time_limit(Action("PointAt", ("up", "both"))) == pytest.approx(1.2 * 2 + 3)
+    assert driver.time_limit(Action("SetEyes", ("happy",))) == pytest.approx(0.3 * 2 + 3)
+    assert driver.time_limit(Action("SayText", ("   ",))) is None  # nothing is said

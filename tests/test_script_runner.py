@@ -431,6 +431,21 @@ def test_an_action_the_robot_cut_short_by_itself_is_interrupted_and_so_is_its_sc
     assert b.scripts()[-1][1:] == ("s1", "interrupted")
 
 
+def test_a_driver_that_bounds_an_action_itself_gets_its_limit_and_grace_not_the_runners_timeout() -> None:
+    long = say(" ".join(["word"] * 700))  # 70 s of speech at the fake robot's rate
+
+    async def body(b: Bench) -> None:
+        b.driver.time_limit = lambda action: 150.0 if action.name == "SayText" else None  # type: ignore[attr-defined]
+        b.runner.submit(script(long, id="long"))
+        b.runner.submit(script(Action("LookInDirection", ("left",)), id="hung"))
+        b.driver.hang.add("look_in_direction")
+        await b.clock.advance(135)
+
+    b = run(body, action_timeout=60)
+    assert (70, "long", "finished") in b.scripts()  # not failed at 60 s while the robot talks on
+    assert (130, "hung", "failed") in b.scripts()  # an action the driver does not bound: 60 s as before
+
+
 def test_speech_that_fails_to_send_does_not_block_later_speech() -> None:
     async def body(b: Bench) -> None:
         b.driver.fail["say_text"] = "POST tts/speak: HTTP 503"

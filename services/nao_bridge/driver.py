@@ -40,6 +40,7 @@ from services.nao_bridge import mapping
 from services.nao_bridge.client import Calls, NaoCallError, NaoUnavailable, Posted
 from services.nao_bridge.joints import CHAINS, LIMITS
 from shared import logs
+from shared.messages import Action
 from shared.robot_limits import Limits
 from shared.script_runner import Done, DriverError, Interrupted, Substitution, done_now
 
@@ -88,6 +89,13 @@ class NaoDriver:
     @property
     def substitutions(self) -> Mapping[str, Substitution]:
         return SUBSTITUTIONS
+
+    def time_limit(self, action: Action) -> float | None:
+        """How long a started ``action`` may take before the driver stops and fails it (the runner's
+        optional hook): its own duration times :data:`TIME_MARGIN` plus :data:`TIME_SLACK`, and the
+        stop's own answer."""
+        command = _command(action)
+        return None if command is None else _limit(command) + STOP_TIMEOUT
 
     # ---- actions -----------------------------------------------------------------------------------
     async def say_text(self, text: str) -> Done:
@@ -155,7 +163,7 @@ class NaoDriver:
 
     async def _end(self, task: Posted, command: mapping.Command, channel: str, stops: int) -> None:
         """The task's end, within its time limit (past it: stopped on the robot, and failed)."""
-        limit = command.seconds * TIME_MARGIN + TIME_SLACK
+        limit = _limit(command)
         try:
             await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(task.done)), limit)
         except TimeoutError:
@@ -204,6 +212,27 @@ class NaoDriver:
             log.error("cannot stop a late action on NAO", call=task.what, error=str(err))
         else:
             log.warning("stopped an action NAO started after its start timeout", call=task.what)
+
+
+def _limit(command: mapping.Command) -> float:
+    return command.seconds * TIME_MARGIN + TIME_SLACK
+
+
+def _command(action: Action) -> mapping.Command | None:
+    """The command an action becomes (None: none, or an action the driver does not perform)."""
+    try:
+        if action.name == "SayText":
+            said = mapping.say(str(action.args[0]))
+            return said[0] if said else None
+        if action.name == "LookInDirection":
+            return mapping.look(str(action.args[0]))
+        if action.name == "PointAt":
+            return mapping.point(str(action.args[0]), str(action.args[1]))
+        if action.name == "SetEyes":
+            return mapping.eyes(str(action.args[0]))
+    except (mapping.MappingError, IndexError):
+        return None
+    return None
 
 
 def _stop_of(task: Posted, command: mapping.Command) -> tuple[Any, ...]:
