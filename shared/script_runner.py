@@ -19,7 +19,9 @@ Timing (``docs/architecture.md``, "Execution on robots"), the same on every robo
   speaks (the runner keeps this queue, so a driver is asked to speak only when the robot is silent).
   Actions after it do not wait. Its ``started`` event comes when it is really spoken.
 - A script has ``finished`` when every action has completed as the robot reports it (speech on its TTS
-  completion, motion after its duration); ``failed`` if any action failed (``error`` names each one).
+  completion, motion after its duration); ``failed`` if any action failed (``error`` names each one);
+  otherwise ``interrupted`` if the robot cut an action short that the stack did not stop (the driver's
+  :class:`Interrupted` while the script was neither cancelled nor preempted: someone else stopped it).
 
 Events (``shared.messages``), all passed to ``emit``
 ----------------------------------------------------
@@ -27,7 +29,8 @@ Events (``shared.messages``), all passed to ``emit``
   Cancel's id, or ``shutdown``) / ``preempted`` (``by`` the script that displaced it). A script dropped
   because the queue is full gets ``failed`` with ``error`` "overloaded: dropped, …"; a second script with
   the id of one accepted before (of the last ``IDS_REMEMBERED``) gets ``refused`` alone, not ``accepted``.
-- action: ``started`` (the robot took the command), then ``completed``; ``failed`` with the robot's error
+- action: ``started`` (the robot took the command), then ``completed`` (or ``interrupted``, with the
+  robot's ``reason``, when something outside the stack cut it short); ``failed`` with the robot's error
   (or a bad argument, or no completion within ``action_timeout``); ``skipped`` with a reason (an action
   the robot cannot do and has no substitute for); ``substituted`` with what is done instead, then
   ``started``/``completed`` of the substitute. Once a script is cancelled or preempted its actions report
@@ -60,6 +63,11 @@ vocabularies, plus ``stop_speech`` and ``stop_motion``; for the ontology's actio
 - The returned :data:`Done` resolves when the robot reports the action complete, or raises
   :class:`DriverError` if the robot reports a failure. It may raise :class:`Interrupted` after a stop.
 - ``left``/``right`` are the robot's own (its left arm, turning to its left), whatever the robot's API calls them.
+- Optionally, ``time_limit(action) -> float | None``: how long the robot may take to complete ``action``
+  once started, past which the driver itself stops it on the robot and fails it (derived from the
+  action: speech length, motion time). The runner then waits that long plus ``DRIVER_GRACE`` before its
+  own ``action_timeout`` verdict, where that is longer (a long phrase is not failed at 60 s while the
+  robot keeps talking).
 - Optionally, ``prepare(actions)`` (not async; it must not block): the runner calls it with a script's
   ``actionList`` when the script starts, before any action is due, so a driver may ready in the
   background what takes the robot long to take (a sound to upload); the actions come when due as ever.
@@ -114,6 +122,9 @@ def driven(ontology: onto.Ontology | None = None) -> dict[str, onto.RobotAction]
 
 
 SHUTDOWN: Final = "shutdown"
+DRIVER_GRACE: Final = (
+    5.0  # s the runner waits past a driver's own time limit (``time_limit``) for its verdict
+)
 DUPLICATE: Final = "duplicate: a script with this id was accepted already; it is not run again"
 
 
@@ -302,6 +313,7 @@ class _Run:
     # per channel, the turn of its last command: done when the next may go (speech: once heard)
     turns: dict[str, asyncio.Future[None]] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
+    interrupted: bool = False  # an action was cut short on the robot by something outside the stack
 
 
 class _Report:
@@ -450,7 +462,8 @@ class ScriptRunner:
                 self._emit_script(run.script, "failed", error=f"internal: {run.task.exception()!r}", run=run)
             else:
                 error = "; ".join(run.failures)
-                self._emit_script(run.script, "failed" if error else "finished", error=error, run=run)
+                status = "failed" if error else "interrupted" if run.interrupted else "finished"
+                self._emit_script(run.script, status, error=error, run=run)
         finally:
             self._current = None
 
@@ -576,8 +589,11 @@ class ScriptRunner:
     async def _finish(self, report: _Report, waits: Sequence[asyncio.Task[None]]) -> None:
         results = await asyncio.gather(*waits, return_exceptions=True)
         errors = [r for r in results if isinstance(r, BaseException)]
-        if errors:
-            report.failed(_describe(errors[0]))
+        if errors and not all(isinstance(e, Interrupted) for e in errors):
+            report.failed(_describe(next(e for e in errors if not isinstance(e, Interrupted))))
+        elif errors:  # the stack's own stops cancel the script first, so this one came from elsewhere
+            report.run.interrupted = True
+            report.emit("interrupted", reason=_describe(errors[0]))
         else:
             report.emit("completed")
 
@@ -592,13 +608,19 @@ class ScriptRunner:
             raise DriverError(_describe(err)) from err
 
     async def _bounded(self, done: Done, call: Action) -> None:
-        """Await ``done``, failing if the robot reports nothing within ``action_timeout``."""
+        """Await ``done``, failing if the robot reports nothing within ``action_timeout`` (or, for an
+        action the driver bounds itself, past the driver's limit and :data:`DRIVER_GRACE`)."""
+        timeout = self.action_timeout
+        own = getattr(self.driver, "time_limit", None)
+        limit = own(call) if own is not None else None
+        if limit is not None:  # the driver stops the action on the robot at its limit: let it come first
+            timeout = max(timeout, limit + DRIVER_GRACE)
         waiter = asyncio.ensure_future(done)
-        timer = asyncio.ensure_future(self.clock.sleep(self.action_timeout))
+        timer = asyncio.ensure_future(self.clock.sleep(timeout))
         try:
             finished, _ = await asyncio.wait({waiter, timer}, return_when=asyncio.FIRST_COMPLETED)
             if waiter not in finished:
-                raise DriverError(f"{call.name}: no completion reported within {self.action_timeout:g} s")
+                raise DriverError(f"{call.name}: no completion reported within {timeout:g} s")
             waiter.result()
         finally:
             waiter.cancel()

@@ -17,6 +17,7 @@ from shared.script_runner import (
     Done,
     Driver,
     DriverError,
+    Interrupted,
     LoopClock,
     ManualClock,
     ScriptRunner,
@@ -45,6 +46,7 @@ class FakeDriver:
         self.fail: dict[str, str] = {}  # method → error on sending
         self.hang: set[str] = set()  # methods whose completion never comes
         self.slow: dict[str, float] = {}  # method → seconds the robot takes to take the command
+        self.cut: set[str] = set()  # methods the robot cuts short itself (someone else stopped them)
 
     async def _reply(self, method: str) -> None:
         if method in self.slow:
@@ -60,6 +62,8 @@ class FakeDriver:
         if method in self.hang:
             await asyncio.Event().wait()
         await self.clock.sleep(seconds)
+        if method in self.cut:
+            raise Interrupted(f"{method}: stopped on the robot by someone else")
 
     async def say_text(self, text: str) -> Done:
         self._record(f"say_text({text})")
@@ -412,6 +416,34 @@ def test_a_completion_that_never_comes_fails_after_the_timeout() -> None:
     failed = [e for e in b.action_events() if e.status == "failed"]
     assert failed and "no completion reported within 10 s" in failed[0].error
     assert (10, "s1", "failed") in b.scripts()
+
+
+def test_an_action_the_robot_cut_short_by_itself_is_interrupted_and_so_is_its_script() -> None:
+    async def body(b: Bench) -> None:
+        b.driver.cut.add("say_text")
+        b.runner.submit(script(say("a b c"), LOOK, id="s1"))
+        await b.clock.advance(2)
+
+    b = run(body)
+    statuses = {(e.index, e.status): e for e in b.action_events()}
+    assert (0, "completed") not in statuses and (1, "completed") in statuses
+    assert "someone else" in statuses[0, "interrupted"].reason
+    assert b.scripts()[-1][1:] == ("s1", "interrupted")
+
+
+def test_a_driver_that_bounds_an_action_itself_gets_its_limit_and_grace_not_the_runners_timeout() -> None:
+    long = say(" ".join(["word"] * 700))  # 70 s of speech at the fake robot's rate
+
+    async def body(b: Bench) -> None:
+        b.driver.time_limit = lambda action: 150.0 if action.name == "SayText" else None  # type: ignore[attr-defined]
+        b.runner.submit(script(long, id="long"))
+        b.runner.submit(script(Action("LookInDirection", ("left",)), id="hung"))
+        b.driver.hang.add("look_in_direction")
+        await b.clock.advance(135)
+
+    b = run(body, action_timeout=60)
+    assert (70, "long", "finished") in b.scripts()  # not failed at 60 s while the robot talks on
+    assert (130, "hung", "failed") in b.scripts()  # an action the driver does not bound: 60 s as before
 
 
 def test_speech_that_fails_to_send_does_not_block_later_speech() -> None:
