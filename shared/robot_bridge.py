@@ -66,7 +66,9 @@ from shared.paper_script import is_message, read_script
 from shared.robots import RobotEntry
 from shared.script_runner import Driver, ScriptRunner
 
-START_TIMEOUT: Final = 10.0
+START_TIMEOUT: Final = (
+    30.0  # a simulated robot starts with it (the vendor's daemon: about 10 s, more on a busy computer)
+)
 CLOSE_TIMEOUT: Final = 5.0
 LOOPBACK: Final = "127.0.0.1"
 log = logs.get_logger("robot_bridge")
@@ -205,7 +207,12 @@ class RobotBridge:
     def start(self) -> None:
         """Start the loop thread (client, runner, HTTP), then the bus subscriptions and the queryable."""
         self._thread.start()
-        asyncio.run_coroutine_threadsafe(self._start(), self.loop).result(START_TIMEOUT)
+        try:
+            asyncio.run_coroutine_threadsafe(self._start(), self.loop).result(START_TIMEOUT)
+        except FutureTimeout:
+            raise RuntimeError(
+                f"the {self.robot} bridge did not start within {START_TIMEOUT:g} s ({self.connection.address})"
+            ) from None
         keys, robot = self.bus.keys, self.robot
         self.bus.subscribe(
             keys.script(robot),
