@@ -68,6 +68,7 @@ from shared.messages import (
     decode,
     encode,
     intent_id_of,
+    random_hex,
 )
 
 if TYPE_CHECKING:
@@ -134,7 +135,8 @@ def handling() -> Received | None:
 # ---- trace context ---------------------------------------------------------------------------------
 def new_traceparent() -> str:
     """A fresh W3C trace context (version 00, sampled)."""
-    return f"00-{os.urandom(16).hex()}-{os.urandom(8).hex()}-01"
+    trace = random_hex(24)  # the trace id and the parent id, from one draw
+    return f"00-{trace[:32]}-{trace[32:]}-01"
 
 
 def next_traceparent() -> str:
@@ -143,7 +145,7 @@ def next_traceparent() -> str:
     match = _TRACEPARENT.match(current.traceparent) if current else None
     if match is None:
         return new_traceparent()
-    return f"00-{match[1]}-{os.urandom(8).hex()}-{match[2]}"
+    return f"00-{match[1]}-{random_hex(8)}-{match[2]}"
 
 
 # ---- workers ---------------------------------------------------------------------------------------

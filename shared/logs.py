@@ -13,11 +13,12 @@ problem, a reason, a traceback naming a value) never comes out whole.
 
 from __future__ import annotations
 
+import contextvars
 import json
 import logging
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import Mapping
+from types import MappingProxyType, TracebackType
 from typing import IO, Any, Final
 
 import structlog
@@ -27,13 +28,21 @@ from structlog.typing import EventDict, Processor, WrappedLogger
 _zenoh_logs_started = False
 MAX_LOG_VALUE_CHARS: Final = 4000
 _SCALARS: Final = (int, float, bool, type(None))
+# One encoder for every line: ``json.dumps`` with options builds a new JSONEncoder per call.
+_JSON: Final = json.JSONEncoder(default=str, ensure_ascii=False)
+_NOTHING_BOUND: Final[Mapping[str, str]] = MappingProxyType({})
+# The ids bound in this thread (see ``bound``): one variable holding them all, where structlog's own
+# contextvars keep one variable per key, and its merge copies the whole context at every line.
+_bound: contextvars.ContextVar[Mapping[str, str]] = contextvars.ContextVar(
+    "sar_log_ids", default=_NOTHING_BOUND
+)
 
 
 def configure(service: str, instance: str, level: str = "info", *, stream: IO[str] | None = None) -> None:
     """Send every log line of this process, as JSON, to ``stream`` (stderr by default)."""
     out = stream or sys.stderr
     shared: list[Processor] = [
-        structlog.contextvars.merge_contextvars,
+        _merge_bound,
         _origin(service, instance),
         structlog.processors.add_log_level,
         structlog.processors.TimeStamper(fmt="iso", utc=True, key="time"),
@@ -64,11 +73,35 @@ def get_logger(component: str) -> structlog.typing.FilteringBoundLogger:
     return structlog.get_logger(component=component)
 
 
-@contextmanager
-def bound(**ids: str | None) -> Iterator[None]:
-    """Add ``ids`` (those not empty) to every line logged in this thread until the block ends."""
-    with structlog.contextvars.bound_contextvars(**{k: v for k, v in ids.items() if v}):
-        yield
+class bound:  # noqa: N801 - used as a function: ``with logs.bound(intent_id=...):``
+    """Add ``ids`` (those not empty) to every line logged in this thread until the block ends.
+
+    A class rather than a generator-based context manager: the bus enters one per message handled."""
+
+    __slots__ = ("_ids", "_token")
+
+    def __init__(self, **ids: str | None) -> None:
+        self._ids = {k: v for k, v in ids.items() if v}
+        self._token: contextvars.Token[Mapping[str, str]] | None = None
+
+    def __enter__(self) -> None:
+        if self._ids:
+            outer = _bound.get()
+            self._token = _bound.set({**outer, **self._ids} if outer else self._ids)
+
+    def __exit__(
+        self, kind: type[BaseException] | None, err: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if self._token is not None:
+            _bound.reset(self._token)
+            self._token = None
+
+
+def _merge_bound(_: WrappedLogger, __: str, event: EventDict) -> EventDict:
+    """The ids bound in this thread, on the line (a value given to the call itself wins)."""
+    for key, value in _bound.get().items():
+        event.setdefault(key, value)
+    return event
 
 
 def _origin(service: str, instance: str) -> Processor:
@@ -92,7 +125,10 @@ def _bounded(render: Processor) -> Processor:
 
     def bound(logger: WrappedLogger, name: str, event: EventDict) -> Any:
         for key, value in event.items():
-            if isinstance(value, _SCALARS) or (isinstance(value, str) and len(value) <= MAX_LOG_VALUE_CHARS):
+            if type(value) is str:  # the usual value first, by exact type (a str subclass goes on below)
+                if len(value) <= MAX_LOG_VALUE_CHARS:
+                    continue
+            elif isinstance(value, _SCALARS):
                 continue
             text = value if isinstance(value, str) else _dumps(value)
             if len(text) > MAX_LOG_VALUE_CHARS:
@@ -111,7 +147,7 @@ def cut(text: str, limit: int = MAX_LOG_VALUE_CHARS) -> str:
 
 
 def _dumps(obj: Any, **_: Any) -> str:
-    return json.dumps(obj, default=str, ensure_ascii=False)
+    return _JSON.encode(obj)
 
 
 def _start_zenoh_logs() -> None:

@@ -14,8 +14,9 @@ say) with a :class:`MessageError` that names the field (``$.actionList[0].args[1
 from __future__ import annotations
 
 import functools
+import os
+import threading
 import typing
-import uuid
 from datetime import UTC, datetime
 from typing import Annotated, Any, Final, Literal, TypeVar
 
@@ -49,8 +50,49 @@ Descriptors = Annotated[tuple[Descriptor, ...], msgspec.Meta(max_length=limits.M
 Arg = Annotated[str, msgspec.Meta(max_length=limits.MAX_TEXT_CHARS)] | int
 
 
+class _Entropy:
+    """The operating system's random bytes (``os.urandom``), read 4 KiB at a time and handed out in order.
+
+    Every message made carries a fresh id and every put a fresh trace context: one system call for each
+    costs microseconds on a busy machine, one for every 4 KiB costs nothing. The bytes are the same
+    cryptographic ones; none is handed out twice, and a forked child starts on bytes of its own.
+    """
+
+    SIZE: Final = 4096
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._pool = b""
+        self._at = 0
+        os.register_at_fork(after_in_child=self._forget)
+
+    def take(self, n: int) -> bytes:
+        with self._lock:
+            if self._at + n > len(self._pool):
+                self._pool, self._at = os.urandom(max(self.SIZE, n)), 0
+            start = self._at
+            self._at += n
+            return self._pool[start : self._at]
+
+    def _forget(self) -> None:
+        self._lock = threading.Lock()
+        self._pool, self._at = b"", 0
+
+
+_ENTROPY: Final = _Entropy()
+
+
+def random_hex(n: int) -> str:
+    """``n`` random bytes (from the operating system's generator) as hex: ids, W3C trace contexts."""
+    return _ENTROPY.take(n).hex()
+
+
 def new_id() -> str:
-    return uuid.uuid4().hex
+    """A fresh message id: a random (version 4) UUID in hex, as ``uuid.uuid4().hex`` makes it."""
+    raw = bytearray(_ENTROPY.take(16))
+    raw[6] = raw[6] & 0x0F | 0x40  # version 4
+    raw[8] = raw[8] & 0x3F | 0x80  # the RFC 4122 variant
+    return raw.hex()
 
 
 def now() -> datetime:

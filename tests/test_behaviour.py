@@ -213,3 +213,69 @@ def test_behaviours_list(capsys):
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert len(rows) == 2 and rows[0]["intent"] == "thank" and rows[0]["actionList"]
     assert main(["behaviours", "list", "--intent", "nonsense"]) == BAD_INPUT
+
+
+# ---- the memo --------------------------------------------------------------------------------------
+def _states(bp: B.BehaviourPlanner, count: int) -> list[tuple[str, dict]]:
+    """``count`` distinct (intent, state) pairs of the census space that plan, taken from every intent in
+    turn (every 7th state of each)."""
+    from itertools import chain, islice, zip_longest
+
+    from services.planner.behaviour.enumeration import state_space
+
+    spaces = [islice(state_space(bp, B.load_situations(), [i]), 0, None, 7) for i in bp.intents]
+    picked = []
+    for pair in chain.from_iterable(zip_longest(*spaces)):
+        if pair is None:
+            continue
+        try:
+            bp.plan(*pair)
+        except B.BehaviourError:
+            continue
+        picked.append(pair)
+        if len(picked) == count:
+            break
+    return picked
+
+
+def test_a_remembered_behaviour_is_the_one_planning_gives():
+    remembering = B.BehaviourPlanner.load()
+    fresh = B.BehaviourPlanner.load()
+    pairs = _states(remembering, 120)
+    assert len(pairs) >= 100 and len({intent for intent, _ in pairs}) >= 8
+    for intent, state in pairs:
+        first = remembering.plan(intent, state)
+        again = remembering.plan(intent, state)
+        assert again is first  # from the memo
+        planner = fresh.planner  # the search itself, no memo in between
+        facts = fresh.facts(state, intent)
+        assert again == fresh.plan(intent, state)
+        assert again.trace.steps == planner.solve(facts, fresh._intent_tasks(intent)).plan.steps
+
+
+def test_the_memo_is_bounded_and_forgets_the_least_recently_used():
+    bp = B.BehaviourPlanner.load()
+    size = B.planner.MEMO_SIZE
+    pairs = _states(bp, size + 40)
+    assert len(pairs) == size + 40 and bp.remembered == size  # the last `size` of them
+    held = [bp.plan(*pair) for pair in pairs[-size:]]  # each from the memo, in the order it has them
+    again = [bp.plan(*pair) for pair in pairs[-size:]]
+    assert all(a is b for a, b in zip(again, held, strict=True))
+    bp.plan(*pairs[-size])  # the least recently used, used again
+    bp.plan(*pairs[0])  # a forgotten one, planned again: the least recently used now goes
+    assert bp.remembered == size
+    assert bp.plan(*pairs[-size]) is held[0]  # kept: it was used
+    replanned = bp.plan(*pairs[-size + 1])
+    assert replanned == held[1] and replanned is not held[1]  # forgotten, so planned again (the same)
+
+
+def test_seeded_plans_and_failures_are_not_remembered():
+    bp = B.BehaviourPlanner.load()
+    state = {"level": 2, "rapport": "high", "affect": "positive", "gaze": "task"}
+    for seed in range(10):
+        bp.plan("persist", state, seed=seed)
+    social_only = B.BehaviourPlanner.load([B.MODELS[0]])
+    with pytest.raises(B.NoBehaviour):
+        social_only.plan("instruct", {"level": 2})
+    assert bp.remembered == 0 and social_only.remembered == 0
+    assert bp.plan("persist", state) is bp.plan("persist", state) and bp.remembered == 1

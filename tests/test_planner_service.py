@@ -8,6 +8,7 @@ Two planner processes share one router: ``planner`` (the default models, namespa
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import signal
 import statistics
@@ -537,3 +538,28 @@ def test_intents_are_planned_while_a_reload_compiles(reloading) -> None:
     sent = [client.intent("greet") for _ in range(20)]
     assert all(client.outcome_of(m.id).status == "planned" for m in sent)
     assert done.wait(5)
+
+
+def test_a_reload_forgets_the_behaviours_the_old_models_made(reloading, models: Path) -> None:
+    """The planner remembers the behaviours it made (``MEMO_SIZE``): a reload of the same files, edited,
+    must plan anew, not hand back what the old models gave."""
+    _, client = reloading
+    client.state(update("tangram", LEVEL3))
+    client.wait_state(lambda s: s.get("level") == 3)
+    assert isinstance(client.reload("social.hddl", "tangram.hddl"), Models)
+
+    def described() -> str:
+        sent = client.intent("instruct")
+        assert client.outcome_of(sent.id).status == "planned"
+        [script] = client.scripts_of(sent.id)
+        return script.description
+
+    before = described()
+    assert described() == before  # the same state again: the remembered behaviour
+    method = before.removeprefix("instruct by ")
+    tangram = models / "tangram.hddl"
+    edited = re.sub(rf"(?<![\w-]){re.escape(method)}(?![\w-])", f"{method}-reloaded", tangram.read_text())
+    assert edited != tangram.read_text()
+    tangram.write_text(edited)
+    assert isinstance(client.reload("social.hddl", "tangram.hddl"), Models)
+    assert described() == f"instruct by {method}-reloaded"

@@ -33,6 +33,7 @@ one assignment, so intents keep being planned with the old models meanwhile.
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import time
 from collections.abc import Collection, Sequence
@@ -470,6 +471,7 @@ class PlannerService:
             log.error("models refused; the old ones stay in service", problems=err.problems)
             return self._publish_error("bad-model", self._shown(str(err)), received.key, request.id)
         self.planner, self.files = planner, files  # one assignment: the next intent plans with the new model
+        _freeze_loaded()  # the new models out of the collector's full passes, the old ones let go
         log.info(
             "models reloaded", files=[str(f) for f in files], seconds=round(time.perf_counter() - started, 3)
         )
@@ -478,6 +480,18 @@ class PlannerService:
 
 
 # ---- the process ------------------------------------------------------------------------------------
+def _freeze_loaded() -> None:
+    """Keep what is loaded now (the compiled models above all) out of the cyclic collector's full passes.
+
+    A full pass over the planner's models takes about 0.1 s on the busy 2-core test machine, and it
+    holds the interpreter while it runs: an intent arriving then waits for it. Frozen objects are never
+    collected, so what an earlier freeze kept (the models a reload replaced) is let go first.
+    """
+    gc.unfreeze()
+    gc.collect()
+    gc.freeze()
+
+
 def run(
     files: Sequence[Path] = MODELS,
     *,
@@ -497,6 +511,7 @@ def run(
     try:
         with Bus(SERVICE, config) as bus:
             PlannerService(bus, planner, files, lexicon=lexicon, robots=robots, model_root=model_root).start()
+            _freeze_loaded()
             addressed = "the robots alive" if robots is None else list(robots)
             log.info("planner serving", files=[str(f) for f in files], robots=addressed)
             stopped = bus.serve()

@@ -4,13 +4,21 @@ its trace) out.
 A :class:`BehaviourPlanner` loads and compiles the HTN models once; :meth:`~BehaviourPlanner.plan` turns
 the state into facts through the ontology, decomposes the intent's task, and renders the primitive steps
 as robot actions. :func:`plan_behaviour` does the same with a module-level default planner.
+
+Without a seed, planning is a function of the intent and the facts alone (``first`` tries methods in file
+order and the renderer takes each phrase's first wording), so a planner remembers the last
+:data:`MEMO_SIZE` behaviours it made by (intent, facts) and hands the same one back: the planner service
+sees the same few states again and again. The memo belongs to the planner and its compiled models: a
+reload builds a new planner, with an empty memo.
 """
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 from services.planner.behaviour.diagnosis import unmet
 from services.planner.behaviour.errors import BadState, NoBehaviour, UnknownIntent
@@ -27,6 +35,10 @@ from shared.ontology import Ontology, StateError
 from shared.ontology import load as load_ontology
 
 StateFacts = Callable[[Mapping[str, object], str | None], tuple[Atom, ...]]
+
+MEMO_SIZE: Final = 256
+"""Behaviours a planner remembers by (intent, facts), the least recently used forgotten first: a few
+kilobytes each (a behaviour and its trace), so at most about a megabyte."""
 
 
 class BehaviourPlanner:
@@ -63,6 +75,8 @@ class BehaviourPlanner:
         self._state_facts = state_facts
         self.renderer: StepRenderer = renderer or Renderer(self.ontology, self.lexicon, language)
         self.language = language
+        self._memo: OrderedDict[tuple[str, tuple[Atom, ...]], Behaviour] = OrderedDict()
+        self._memo_lock = threading.Lock()
 
     @classmethod
     def load(
@@ -107,10 +121,17 @@ class BehaviourPlanner:
 
     # -- planning --
     def plan(self, intent: str, state: Mapping[str, object], seed: int | None = None) -> Behaviour:
-        """One behaviour: the first applicable methods (``seed=None``) or a choice drawn from ``seed``."""
+        """One behaviour: the first applicable methods (``seed=None``; remembered, see the module
+        docstring) or a choice drawn from ``seed``."""
         tasks = self._intent_tasks(intent)
         facts = self.facts(state, intent)
         if seed is None:
+            key = (intent, facts)
+            with self._memo_lock:
+                known = self._memo.get(key)
+                if known is not None:
+                    self._memo.move_to_end(key)
+                    return known
             result = self.planner.solve(facts, tasks)
             rng = None
         else:  # one generator for the method choices and then the wordings
@@ -120,7 +141,18 @@ class BehaviourPlanner:
             raise NoBehaviour(
                 intent, self.unmet(intent, facts), "" if result.status is Status.NO_PLAN else result.reason
             )
-        return self._behaviour(intent, result.plan, rng)
+        behaviour = self._behaviour(intent, result.plan, rng)
+        if seed is None:
+            with self._memo_lock:
+                self._memo[key] = behaviour
+                if len(self._memo) > MEMO_SIZE:
+                    self._memo.popitem(last=False)
+        return behaviour
+
+    @property
+    def remembered(self) -> int:
+        """How many behaviours the memo holds now (at most :data:`MEMO_SIZE`)."""
+        return len(self._memo)
 
     def _behaviour(self, intent: str, plan: Plan, rng: Rng | None) -> Behaviour:
         return Behaviour(
