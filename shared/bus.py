@@ -83,6 +83,9 @@ SHED_QUEUE_BYTES: Final = 8 * 1024 * 1024
 """How many payload bytes of shed messages may wait for their answer before Zenoh's callback waits for
 room (about 25,000 intents): so a burst far over what the planner plans is answered without holding
 the sender back, and what is planned has waited in the planning queue only."""
+IDLE_GAP_NS: Final = 1_000_000
+"""How long a subscription with ``inline_when_idle`` must have waited for a message (1 ms) to handle it on
+Zenoh's callback thread: a callback thread that waited had nothing behind it in Zenoh's own queue."""
 JSON: Final = zenoh.Encoding.APPLICATION_JSON
 # Block rather than drop: scripts, events and cancels must not vanish silently. Express skips batching,
 # which would add up to a millisecond to every message.
@@ -157,6 +160,11 @@ class _Worker:
 
     A full queue hands the item to ``overflow`` (the shed worker) when there is one; else, with ``block``,
     the offer waits for room; else the item is dropped and counted.
+
+    ``idle_gap_ns`` (see ``Bus.subscribe``, ``inline_when_idle``): an item offered when the worker has
+    nothing queued or running, and at least that long after the previous offer returned, is handled
+    at once by the offering thread instead, in order all the same (the offering thread is the only one
+    that queues, so while it handles an item the worker stays idle).
     """
 
     def __init__(
@@ -168,10 +176,17 @@ class _Worker:
         overflow: _Worker | None = None,
         block: bool = False,
         budget: int | None = None,
+        idle_gap_ns: int | None = None,
     ) -> None:
+        if idle_gap_ns is not None and block:
+            raise ValueError("a worker that makes its offers wait for room handles none of them inline")
         self.what = what
         self.drops = 0
         self.shed = 0
+        self.inline = 0
+        self._idle_gap = idle_gap_ns
+        self._pending = 0  # items queued or being handled by the worker (kept when inline is allowed)
+        self._offered = 0  # when the last offer returned (ns)
         self._reported = 0
         self._reported_shed = 0
         self._handle = handle
@@ -188,11 +203,38 @@ class _Worker:
     def offer(self, item: Any) -> None:
         """Zenoh's callback: enqueue; when full, shed to ``overflow``, wait for room, or drop (see above)."""
         entry = (item, time.time_ns())
+        if self._idle_gap is None:
+            self._enqueue(entry)
+            return
+        try:
+            if self._idle(entry[1]):
+                self.inline += 1
+                self._run_one(entry)
+            else:
+                self._enqueue(entry)
+        finally:
+            self._offered = time.time_ns()
+
+    def _idle(self, now: int) -> bool:
+        """Whether an item offered ``now`` may be handled by the offering thread (see the class docstring):
+        nothing waits here, and the offering thread had been waiting for the item (so nothing waits in
+        Zenoh's queue before this one either)."""
+        if now - self._offered < self._idle_gap:  # type: ignore[operator]
+            return False  # back to back: a burst, which the queue (and its shedding) is for
+        with self._lock:
+            return self._pending == 0 and not self._stopping
+
+    def _enqueue(self, entry: tuple[Any, int]) -> None:
+        if self._idle_gap is not None:
+            with self._lock:
+                self._pending += 1
         try:
             self._queue.put_nowait(entry)
             return
         except queue.Full:
-            pass
+            if self._idle_gap is not None:
+                with self._lock:
+                    self._pending -= 1
         if self._overflow is not None:
             with self._lock:
                 self.shed += 1
@@ -238,10 +280,16 @@ class _Worker:
             if self._budget is not None:
                 with self._lock:
                     self._held -= _weight(entry[0])
-            try:
-                self._handle(*entry)
-            except Exception:
-                log.exception("bus callback failed", subscription=self.what)
+            self._run_one(entry)
+            if self._idle_gap is not None:
+                with self._lock:
+                    self._pending -= 1
+
+    def _run_one(self, entry: tuple[Any, int]) -> None:
+        try:
+            self._handle(*entry)
+        except Exception:
+            log.exception("bus callback failed", subscription=self.what)
 
     def _report_drops(self) -> None:
         shed = self.shed
@@ -281,6 +329,11 @@ class Subscription:
     def shed(self) -> int:
         """Messages handed to ``on_shed`` because this subscription's queue was full."""
         return self._worker.shed
+
+    @property
+    def inline(self) -> int:
+        """Messages handled on Zenoh's callback thread (``inline_when_idle``), not by the worker."""
+        return self._worker.inline
 
     def close(self) -> None:
         if self._entity is not None:
@@ -366,6 +419,7 @@ class Bus:
         on_shed: Callable[[T, Received], object] | None = None,
         never_shed: bool = False,
         queue_size: int | None = None,
+        inline_when_idle: bool = False,
     ) -> Subscription:
         """Call ``on_message(msg, received)`` for each ``message_type`` put on ``key`` (wildcards allowed).
 
@@ -373,15 +427,25 @@ class Bus:
         When the queue (``queue_size``, default the bus's) is full: ``on_shed(msg, received)`` answers the
         message instead, on a worker of its own; or with ``never_shed`` the sender is held back; else the
         message is dropped and counted (see the module docstring).
+
+        ``inline_when_idle``: a message that comes after a quiet spell (:data:`IDLE_GAP_NS` since the last
+        one, nothing queued) is handled on the subscription's Zenoh callback thread itself rather than
+        handed to the worker, which saves a thread switch (a tenth of a millisecond or more on a busy
+        machine). Messages in a burst go through the queue as before, shed when it is full. For a
+        latency-critical subscription whose handler never waits long (the planner's intents); not with
+        ``never_shed``.
         """
         if on_shed is not None and never_shed:
             raise ValueError("a subscription either sheds (on_shed) or never sheds, not both")
+
+        concrete = "*" not in key and "$" not in key  # then every sample comes on the key itself
 
         def decoded(handle: Callable[[T, Received], object]) -> Callable[[zenoh.Sample, int], None]:
             def deliver(sample: zenoh.Sample, received_ns: int) -> None:
                 if sample.kind != zenoh.SampleKind.PUT:
                     return  # nothing in this layout is deleted; a delete is no message
-                received = _received(str(sample.key_expr), sample.attachment, received_ns)
+                where = key if concrete else str(sample.key_expr)
+                received = _received(where, sample.attachment, received_ns)
                 try:
                     msg = decode(_bytes(sample.payload, message_type), message_type)
                 except MessageError as err:
@@ -404,6 +468,7 @@ class Bus:
             size=queue_size,
             overflow=overflow,
             block=never_shed,
+            idle_gap_ns=IDLE_GAP_NS if inline_when_idle else None,
         )
 
     def subscribe_raw(self, key: str, on_sample: Callable[[RawSample, Received], object]) -> Subscription:
@@ -576,9 +641,12 @@ class Bus:
         size: int | None = None,
         overflow: _Worker | None = None,
         block: bool = False,
+        idle_gap_ns: int | None = None,
     ) -> Subscription:
         """A worker running ``handle``, and the Zenoh entity ``declare`` makes to feed it."""
-        worker = _Worker(key, handle, size or self.queue_size, overflow=overflow, block=block)
+        worker = _Worker(
+            key, handle, size or self.queue_size, overflow=overflow, block=block, idle_gap_ns=idle_gap_ns
+        )
         try:
             entity = self._declare(key, lambda: declare(worker.offer))
         except BusError:

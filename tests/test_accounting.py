@@ -5,6 +5,7 @@ sent twice is answered once as such, and an intent for a robot nobody serves is 
 from __future__ import annotations
 
 import threading
+import time
 from collections import Counter, defaultdict
 from collections.abc import Iterator
 from dataclasses import replace
@@ -15,7 +16,7 @@ import pytest
 from benchmarks.overload import Tally, flood, stand_in_robot, wait_addressed
 from sar.commands.trace import describe
 from services.planner.service import split_by_liveness
-from shared.bus import Bus, Received
+from shared.bus import IDLE_GAP_NS, Bus, Received
 from shared.delivery import FINAL_SCRIPT_EVENTS, RecentIds
 from shared.keys import ANY
 from shared.messages import (
@@ -293,6 +294,56 @@ def test_a_full_queue_answers_waits_or_drops_as_its_subscription_says(policy: st
                 gate.set()
                 assert wait_until(lambda: len(handled) + sub.drops == 50)
                 assert handled == [i for i in ids if i in handled]  # what was kept, in order
+
+
+def test_inline_when_idle_handles_a_lone_message_on_zenohs_thread_and_a_burst_as_before() -> None:
+    """The planner's intents: one after a quiet spell is handled on the subscription's Zenoh thread (no
+    thread switch); a burst still queues and sheds, each message answered once, in order, never two at once."""
+    with start_router(in_process=True) as router:
+        config = router.client_config("t-inline")
+        with Bus("test", config, queue_size=4) as bus, Bus("sender", config) as sender:
+            handled: list[tuple[str, str]] = []
+            shed: list[str] = []
+            running = threading.Lock()  # a second handler at once would find it taken
+            overlaps: list[str] = []
+            gate = threading.Event()
+
+            def handle(msg: Cancel, _: Received) -> None:
+                if not running.acquire(blocking=False):
+                    overlaps.append(msg.id)
+                    return
+                try:
+                    thread = threading.current_thread().name
+                    if thread.startswith("sar-bus"):
+                        gate.wait(5)  # the worker holds on while the burst comes
+                    handled.append((msg.id, thread))
+                finally:
+                    running.release()
+
+            sub = bus.subscribe(
+                bus.keys.cancel("misty"),
+                Cancel,
+                handle,
+                on_shed=lambda m, _: shed.append(m.id),
+                inline_when_idle=True,
+            )
+            wait_subscribed(bus)
+            lone = [Cancel(origin=ORIGIN, robot="misty") for _ in range(5)]
+            for cancel in lone:
+                sender.publish(bus.keys.cancel("misty"), cancel)
+                assert wait_until(lambda c=cancel: c.id in {i for i, _ in handled})
+                time.sleep(2 * IDLE_GAP_NS / 1e9)  # pacing: a quiet spell before the next
+            assert sub.inline == 5 and not any(t.startswith("sar-bus") for _, t in handled)
+            burst = [Cancel(origin=ORIGIN, robot="misty") for _ in range(50)]
+            for cancel in burst:
+                sender.publish(bus.keys.cancel("misty"), cancel)
+            assert wait_until(lambda: len(shed) >= 40)  # the worker holds one, four wait, the rest shed
+            gate.set()
+            ids = [c.id for c in burst]
+            assert wait_until(lambda: len(handled) - 5 + len(shed) == 50)
+            done = [i for i, _ in handled[5:]]
+            assert sorted(done + shed) == sorted(ids) and done == [i for i in ids if i in done]
+            assert sub.inline <= 6 and sub.drops == 0 and overlaps == []  # the burst's first, at most, inline
 
 
 def test_the_robots_an_intent_names_split_into_the_live_ones_and_the_rest_in_order() -> None:

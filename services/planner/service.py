@@ -242,6 +242,7 @@ class PlannerService:
             on_error=self._on_bad_intent,
             on_shed=self._on_shed_intent,
             queue_size=INTENT_QUEUE,
+            inline_when_idle=True,  # an intent after a quiet spell is planned without a thread switch
         )
         self.bus.queryable(keys.plan(), Intent, self._on_plan)
         self.bus.queryable(keys.state_query(), None, self._on_state_query)
