@@ -165,6 +165,7 @@ def served(router: Router, label: str, secure: bool) -> Iterator[tuple[Lane, Lan
 
 
 def run(count: int, interval: float) -> dict[str, object]:
+    load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="sar-bench-secure-") as folder:
         deployment = security.create(Path(folder) / "secure", robots=registry.names())
         with (
@@ -199,7 +200,20 @@ def run(count: int, interval: float) -> dict[str, object]:
             }
             for name, proc in (("tcp planner", tcp_proc), ("tls+acl planner", tls_proc)):
                 result[name]["planner"] = planner_share(proc, set(ids[name]))  # type: ignore[index]
+    result["load_before"] = ", ".join(f"{x:.2f}" for x in load_before)
     return result
+
+
+def over_floor(result: dict[str, object], label: str) -> str:
+    """How far the planner's path is above its own floor (same router, same rounds), p50 and p99."""
+    planner = result[f"{label} planner"]["received"]  # type: ignore[index]
+    floor = result[f"{label} floor"]["received"]  # type: ignore[index]
+    if "p50" not in planner or "p50" not in floor:
+        return f"{label}: -"
+    return (
+        f"{label}: {planner['p50'] - floor['p50']:+.3f} ms at p50 ({planner['p50'] / floor['p50']:.2f}x the floor), "
+        f"{planner['p99'] - floor['p99']:+.3f} ms at p99"
+    )
 
 
 def markdown(result: dict[str, object], args: argparse.Namespace) -> str:
@@ -212,14 +226,23 @@ def markdown(result: dict[str, object], args: argparse.Namespace) -> str:
         p = result[name]["planner"]["plan+publish"]  # type: ignore[index]
         return f"{name}: p50 {p.get('p50', '-')} ms, p99 {p.get('p99', '-')} ms"
 
+    tls = result["tls+acl planner"]["received"]  # type: ignore[index]
+    verdict = (
+        f"With everything on (TLS, authentication, policy, limits, accounting): p50 {tls.get('p50', '-')} ms "
+        f"(target < 1), p99 {tls.get('p99', '-')} ms (target < 5)"
+    )
     return f"""# Security end to end: TLS + authentication + access control, on and off
 
-`benchmarks/secure_e2e.py`, run {datetime.now(UTC):%Y-%m-%d %H:%M} UTC on {machine()}.
+`benchmarks/secure_e2e.py`, run {datetime.now(UTC):%Y-%m-%d %H:%M} UTC on {machine()}; load average
+{result["load_before"]} when it started.
 {args.count} intents per path, one every {args.interval_ms:g} ms, in rounds of {ROUND} alternating between the
 paths (after {WARMUP} warm-up each). Intent published → script received by this process's bus, in ms.
 `floor`: a bare Zenoh session echoing the intent's bytes as the script (two hops through the router, no
 planner); `planner`: the real planner service. `tcp`: plain TCP router, no authentication, no policy;
 `tls+acl`: the router `sar up` runs (TLS, role users, deny-by-default role policy), every session as its role.
+
+**{verdict}.** Above the bare Zenoh floor measured in the same rounds: {over_floor(result, "tls+acl")};
+{over_floor(result, "tcp")}.
 
 | path | n | p50 | p90 | p99 | max | no script |
 |---|---|---|---|---|---|---|
@@ -230,7 +253,7 @@ planner); `planner`: the real planner service. `tcp`: plain TCP router, no authe
 
 The planner's own plan + publish (from its log): {share("tcp planner")}; {share("tls+acl planner")}.
 
-Reproduce: `.venv/bin/python benchmarks/secure_e2e.py --count {args.count} --interval-ms {args.interval_ms:g} --write`
+Reproduce (nice'd on a shared machine): `nice .venv/bin/python benchmarks/secure_e2e.py --count {args.count} --interval-ms {args.interval_ms:g} --write`
 """
 
 

@@ -10,10 +10,12 @@ Services never touch Zenoh directly; they open a :class:`Bus` and talk in ``shar
 
 How it treats Zenoh (see ``docs/zenoh.md``):
 
-- User code never runs on Zenoh's threads. Each subscription, queryable and presence watch has its own
-  worker thread and bounded queue; Zenoh's callback only enqueues. A slow callback delays only its own
-  subscription. What a full queue does is the subscription's stated policy (``docs/architecture.md``,
-  "Delivery"):
+- User code never runs on Zenoh's network threads. Each subscription, queryable and presence watch has
+  its own worker thread and bounded queue; Zenoh's callback (a Python thread of its own per subscription
+  in zenoh-python 1.10) only enqueues. A slow callback delays only its own subscription. One exception,
+  asked for by ``inline_when_idle`` (the planner's intents): a message after a quiet spell, with nothing
+  queued, is handled on that callback thread itself, one thread switch fewer; a burst queues as below.
+  What a full queue does is the subscription's stated policy (``docs/architecture.md``, "Delivery"):
 
   - ``on_shed`` given (intents, scripts): the message goes to a second bounded queue whose worker hands it
     to ``on_shed``, which answers it (an ``overloaded`` Outcome, a ``failed`` event) instead of handling
