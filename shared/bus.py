@@ -432,10 +432,10 @@ class Bus:
 
         ``inline_when_idle``: a message that comes after a quiet spell (:data:`IDLE_GAP_NS` since the last
         one, nothing queued) is handled on the subscription's Zenoh callback thread itself rather than
-        handed to the worker, which saves a thread switch (a tenth of a millisecond or more on a busy
-        machine). Messages in a burst go through the queue as before, shed when it is full. For a
-        latency-critical subscription whose handler never waits long (the planner's intents); not with
-        ``never_shed``.
+        handed to the worker, which saves a thread switch (0.07 to 0.12 ms at p50 on the busy test machine,
+        ``docs/zenoh.md``). Messages in a burst go through the queue as before, shed when it is full; while
+        one is handled inline, the next ones wait in Zenoh's own queue, so the handler must never wait
+        long. For a latency-critical subscription (the planner's intents); not with ``never_shed``.
         """
         if on_shed is not None and never_shed:
             raise ValueError("a subscription either sheds (on_shed) or never sheds, not both")
