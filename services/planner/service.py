@@ -33,6 +33,7 @@ one assignment, so intents keep being planned with the old models meanwhile.
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import time
 from collections.abc import Collection, Sequence
@@ -252,6 +253,7 @@ class PlannerService:
             on_error=self._on_bad_intent,
             on_shed=self._on_shed_intent,
             queue_size=INTENT_QUEUE,
+            inline_when_idle=True,  # an intent after a quiet spell is planned without a thread switch
         )
         self.bus.queryable(keys.plan(), Intent, self._on_plan)
         self.bus.queryable(keys.state_query(), None, self._on_state_query)
@@ -481,6 +483,7 @@ class PlannerService:
             log.error("models refused; the old ones stay in service", problems=err.problems)
             return self._publish_error("bad-model", self._shown(str(err)), received.key, request.id)
         self.planner, self.files = planner, files  # one assignment: the next intent plans with the new model
+        _freeze_loaded()  # the new models out of the collector's full passes, the old ones let go
         log.info(
             "models reloaded", files=[str(f) for f in files], seconds=round(time.perf_counter() - started, 3)
         )
@@ -489,6 +492,18 @@ class PlannerService:
 
 
 # ---- the process ------------------------------------------------------------------------------------
+def _freeze_loaded() -> None:
+    """Keep what is loaded now (the compiled models above all) out of the cyclic collector's full passes.
+
+    A full pass over the planner's models takes about 0.1 s on the busy 2-core test machine, and it
+    holds the interpreter while it runs: an intent arriving then waits for it. Frozen objects are never
+    collected, so what an earlier freeze kept (the models a reload replaced) is let go first.
+    """
+    gc.unfreeze()
+    gc.collect()
+    gc.freeze()
+
+
 def run(
     files: Sequence[Path] = MODELS,
     *,
@@ -508,6 +523,7 @@ def run(
     try:
         with Bus(SERVICE, config) as bus:
             PlannerService(bus, planner, files, lexicon=lexicon, robots=robots, model_root=model_root).start()
+            _freeze_loaded()
             addressed = "the robots alive" if robots is None else list(robots)
             log.info("planner serving", files=[str(f) for f in files], robots=addressed)
             stopped = bus.serve()
