@@ -10,10 +10,12 @@ Services never touch Zenoh directly; they open a :class:`Bus` and talk in ``shar
 
 How it treats Zenoh (see ``docs/zenoh.md``):
 
-- User code never runs on Zenoh's threads. Each subscription, queryable and presence watch has its own
-  worker thread and bounded queue; Zenoh's callback only enqueues. A slow callback delays only its own
-  subscription. What a full queue does is the subscription's stated policy (``docs/architecture.md``,
-  "Delivery"):
+- User code never runs on Zenoh's network threads. Each subscription, queryable and presence watch has
+  its own worker thread and bounded queue; Zenoh's callback (a Python thread of its own per subscription
+  in zenoh-python 1.10) only enqueues. A slow callback delays only its own subscription. One exception,
+  asked for by ``inline_when_idle`` (the planner's intents): a message after a quiet spell, with nothing
+  queued, is handled on that callback thread itself, one thread switch fewer; a burst queues as below.
+  What a full queue does is the subscription's stated policy (``docs/architecture.md``, "Delivery"):
 
   - ``on_shed`` given (intents, scripts): the message goes to a second bounded queue whose worker hands it
     to ``on_shed``, which answers it (an ``overloaded`` Outcome, a ``failed`` event) instead of handling
@@ -75,6 +77,7 @@ from shared.messages import (
     decode,
     encode,
     intent_id_of,
+    random_hex,
 )
 
 if TYPE_CHECKING:
@@ -89,6 +92,9 @@ SHED_QUEUE_BYTES: Final = 8 * 1024 * 1024
 """How many payload bytes of shed messages may wait for their answer before Zenoh's callback waits for
 room (about 25,000 intents): so a burst far over what the planner plans is answered without holding
 the sender back, and what is planned has waited in the planning queue only."""
+IDLE_GAP_NS: Final = 1_000_000
+"""How long a subscription with ``inline_when_idle`` must have waited for a message (1 ms) to handle it on
+Zenoh's callback thread: a callback thread that waited had nothing behind it in Zenoh's own queue."""
 JSON: Final = zenoh.Encoding.APPLICATION_JSON
 # Block rather than drop: scripts, events and cancels must not vanish silently. Express skips batching,
 # which would add up to a millisecond to every message.
@@ -145,7 +151,8 @@ def handling() -> Received | None:
 # ---- trace context ---------------------------------------------------------------------------------
 def new_traceparent() -> str:
     """A fresh W3C trace context (version 00, sampled)."""
-    return f"00-{os.urandom(16).hex()}-{os.urandom(8).hex()}-01"
+    trace = random_hex(24)  # the trace id and the parent id, from one draw
+    return f"00-{trace[:32]}-{trace[32:]}-01"
 
 
 def next_traceparent() -> str:
@@ -154,7 +161,7 @@ def next_traceparent() -> str:
     match = _TRACEPARENT.match(current.traceparent) if current else None
     if match is None:
         return new_traceparent()
-    return f"00-{match[1]}-{os.urandom(8).hex()}-{match[2]}"
+    return f"00-{match[1]}-{random_hex(8)}-{match[2]}"
 
 
 # ---- workers ---------------------------------------------------------------------------------------
@@ -166,6 +173,11 @@ class _Worker:
 
     A full queue hands the item to ``overflow`` (the shed worker) when there is one; else, with ``block``,
     the offer waits for room; else the item is dropped and counted.
+
+    ``idle_gap_ns`` (see ``Bus.subscribe``, ``inline_when_idle``): an item offered when the worker has
+    nothing queued or running, and at least that long after the previous offer returned, is handled
+    at once by the offering thread instead, in order all the same (the offering thread is the only one
+    that queues, so while it handles an item the worker stays idle).
     """
 
     def __init__(
@@ -177,10 +189,17 @@ class _Worker:
         overflow: _Worker | None = None,
         block: bool = False,
         budget: int | None = None,
+        idle_gap_ns: int | None = None,
     ) -> None:
+        if idle_gap_ns is not None and block:
+            raise ValueError("a worker that makes its offers wait for room handles none of them inline")
         self.what = what
         self.drops = 0
         self.shed = 0
+        self.inline = 0
+        self._idle_gap = idle_gap_ns
+        self._pending = 0  # items queued or being handled by the worker (kept when inline is allowed)
+        self._offered = 0  # when the last offer returned (ns)
         self._reported = 0
         self._reported_shed = 0
         self._handle = handle
@@ -197,11 +216,38 @@ class _Worker:
     def offer(self, item: Any) -> None:
         """Zenoh's callback: enqueue; when full, shed to ``overflow``, wait for room, or drop (see above)."""
         entry = (item, time.time_ns())
+        if self._idle_gap is None:
+            self._enqueue(entry)
+            return
+        try:
+            if self._idle(entry[1]):
+                self.inline += 1
+                self._run_one(entry)
+            else:
+                self._enqueue(entry)
+        finally:
+            self._offered = time.time_ns()
+
+    def _idle(self, now: int) -> bool:
+        """Whether an item offered ``now`` may be handled by the offering thread (see the class docstring):
+        nothing waits here, and the offering thread had been waiting for the item (so nothing waits in
+        Zenoh's queue before this one either)."""
+        if now - self._offered < self._idle_gap:  # type: ignore[operator]
+            return False  # back to back: a burst, which the queue (and its shedding) is for
+        with self._lock:
+            return self._pending == 0 and not self._stopping
+
+    def _enqueue(self, entry: tuple[Any, int]) -> None:
+        if self._idle_gap is not None:
+            with self._lock:
+                self._pending += 1
         try:
             self._queue.put_nowait(entry)
             return
         except queue.Full:
-            pass
+            if self._idle_gap is not None:
+                with self._lock:
+                    self._pending -= 1
         if self._overflow is not None:
             with self._lock:
                 self.shed += 1
@@ -247,10 +293,16 @@ class _Worker:
             if self._budget is not None:
                 with self._lock:
                     self._held -= _weight(entry[0])
-            try:
-                self._handle(*entry)
-            except Exception:
-                log.exception("bus callback failed", subscription=self.what)
+            self._run_one(entry)
+            if self._idle_gap is not None:
+                with self._lock:
+                    self._pending -= 1
+
+    def _run_one(self, entry: tuple[Any, int]) -> None:
+        try:
+            self._handle(*entry)
+        except Exception:
+            log.exception("bus callback failed", subscription=self.what)
 
     def _report_drops(self) -> None:
         shed = self.shed
@@ -290,6 +342,11 @@ class Subscription:
     def shed(self) -> int:
         """Messages handed to ``on_shed`` because this subscription's queue was full."""
         return self._worker.shed
+
+    @property
+    def inline(self) -> int:
+        """Messages handled on Zenoh's callback thread (``inline_when_idle``), not by the worker."""
+        return self._worker.inline
 
     def close(self) -> None:
         if self._entity is not None:
@@ -399,6 +456,7 @@ class Bus:
         on_shed: Callable[[T, Received], object] | None = None,
         never_shed: bool = False,
         queue_size: int | None = None,
+        inline_when_idle: bool = False,
         replay: bool = False,
     ) -> Subscription:
         """Call ``on_message(msg, received)`` for each ``message_type`` put on ``key`` (wildcards allowed).
@@ -409,15 +467,25 @@ class Bus:
         message is dropped and counted (see the module docstring). With ``replay``, what the publishers of
         ``key`` sent in the last ``REPLAY_WINDOW`` s comes first, and samples missed while cut off are
         recovered (a :data:`REPLAYED` key; see the module docstring).
+
+        ``inline_when_idle``: a message that comes after a quiet spell (:data:`IDLE_GAP_NS` since the last
+        one, nothing queued) is handled on the subscription's Zenoh callback thread itself rather than
+        handed to the worker, which saves a thread switch (0.07 to 0.12 ms at p50 on the busy test machine,
+        ``docs/zenoh.md``). Messages in a burst go through the queue as before, shed when it is full; while
+        one is handled inline, the next ones wait in Zenoh's own queue, so the handler must never wait
+        long. For a latency-critical subscription (the planner's intents); not with ``never_shed``.
         """
         if on_shed is not None and never_shed:
             raise ValueError("a subscription either sheds (on_shed) or never sheds, not both")
+
+        concrete = "*" not in key and "$" not in key  # then every sample comes on the key itself
 
         def decoded(handle: Callable[[T, Received], object]) -> Callable[[zenoh.Sample, int], None]:
             def deliver(sample: zenoh.Sample, received_ns: int) -> None:
                 if sample.kind != zenoh.SampleKind.PUT:
                     return  # nothing in this layout is deleted; a delete is no message
-                received = _received(str(sample.key_expr), sample.attachment, received_ns)
+                where = key if concrete else str(sample.key_expr)
+                received = _received(where, sample.attachment, received_ns)
                 try:
                     msg = decode(_bytes(sample.payload, message_type), message_type)
                 except MessageError as err:
@@ -437,7 +505,13 @@ class Bus:
             self._replaying(key) if replay else lambda offer: self._session.declare_subscriber(key, offer)
         )
         return self._subscription(
-            key, decoded(on_message), declare, size=queue_size, overflow=overflow, block=never_shed
+            key,
+            decoded(on_message),
+            declare,
+            size=queue_size,
+            overflow=overflow,
+            block=never_shed,
+            idle_gap_ns=IDLE_GAP_NS if inline_when_idle else None,
         )
 
     def _replaying(self, key: str) -> Callable[[Callable[[Any], None]], Any]:
@@ -626,9 +700,12 @@ class Bus:
         size: int | None = None,
         overflow: _Worker | None = None,
         block: bool = False,
+        idle_gap_ns: int | None = None,
     ) -> Subscription:
         """A worker running ``handle``, and the Zenoh entity ``declare`` makes to feed it."""
-        worker = _Worker(key, handle, size or self.queue_size, overflow=overflow, block=block)
+        worker = _Worker(
+            key, handle, size or self.queue_size, overflow=overflow, block=block, idle_gap_ns=idle_gap_ns
+        )
         try:
             entity = self._declare(key, lambda: declare(worker.offer))
         except BusError:

@@ -79,7 +79,9 @@ RESTARTED: Final = (
     "bridge restarted: the bridge stopped while this script was accepted or running; "
     "what it did on the robot is not known"
 )
-START_TIMEOUT: Final = 10.0
+START_TIMEOUT: Final = (
+    30.0  # a simulated robot starts with it (the vendor's daemon: about 10 s, more on a busy computer)
+)
 CLOSE_TIMEOUT: Final = 5.0
 LOOPBACK: Final = "127.0.0.1"
 log = logs.get_logger("robot_bridge")
@@ -223,7 +225,12 @@ class RobotBridge:
     def start(self) -> None:
         """Start the loop thread (client, runner, HTTP), then the bus subscriptions and the queryable."""
         self._thread.start()
-        asyncio.run_coroutine_threadsafe(self._start(), self.loop).result(START_TIMEOUT)
+        try:
+            asyncio.run_coroutine_threadsafe(self._start(), self.loop).result(START_TIMEOUT)
+        except FutureTimeout:
+            raise RuntimeError(
+                f"the {self.robot} bridge did not start within {START_TIMEOUT:g} s ({self.connection.address})"
+            ) from None
         keys, robot = self.bus.keys, self.robot
         self._answer_unfinished()
         # A cancel may be what stops a robot next to a child: never shed, the sender waits instead. Its

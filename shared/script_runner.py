@@ -19,7 +19,17 @@ Timing (``docs/architecture.md``, "Execution on robots"), the same on every robo
   speaks (the runner keeps this queue, so a driver is asked to speak only when the robot is silent).
   Actions after it do not wait. Its ``started`` event comes when it is really spoken.
 - A script has ``finished`` when every action has completed as the robot reports it (speech on its TTS
-  completion, motion after its duration); ``failed`` if any action failed (``error`` names each one).
+  completion, motion after its duration); ``failed`` if any action failed (``error`` names each one);
+  otherwise ``interrupted`` if the robot cut an action short that the stack did not stop (the driver's
+  :class:`Interrupted` while the script was neither cancelled nor preempted: someone else stopped it).
+- Readiness: a driver with ``ready()`` is asked before a script's first action is due; if it raises
+  (or takes more than ``ready_timeout``), the script is ``failed`` up front with ``error`` "not started:
+  …" and none of its actions is sent (a robot whose event stream is down would run half of it).
+- Each action's completion is awaited for as long as the action may take (the driver's
+  ``time_limit(call)``, derived from the action: speech at the robot's rate, a motion's duration) plus
+  ``time_limit_grace`` (:data:`DRIVER_GRACE`, on the runner's clock), else for ``action_timeout``; an
+  action without completion by then is stopped on the robot (``stop_speech`` for the voice,
+  ``stop_motion`` for the rest) and ``failed``.
 
 Events (``shared.messages``), all passed to ``emit``
 ----------------------------------------------------
@@ -27,8 +37,9 @@ Events (``shared.messages``), all passed to ``emit``
   Cancel's id, or ``shutdown``) / ``preempted`` (``by`` the script that displaced it). A script dropped
   because the queue is full gets ``failed`` with ``error`` "overloaded: dropped, …"; a second script with
   the id of one accepted before (of the last ``IDS_REMEMBERED``) gets ``refused`` alone, not ``accepted``.
-- action: ``started`` (the robot took the command), then ``completed``; ``failed`` with the robot's error
-  (or a bad argument, or no completion within ``action_timeout``); ``skipped`` with a reason (an action
+- action: ``started`` (the robot took the command), then ``completed`` (or ``interrupted``, with the
+  robot's ``reason``, when something outside the stack cut it short); ``failed`` with the robot's error
+  (or a bad argument, or no completion within its bound); ``skipped`` with a reason (an action
   the robot cannot do and has no substitute for); ``substituted`` with what is done instead, then
   ``started``/``completed`` of the substitute. Once a script is cancelled or preempted its actions report
   nothing more: the script event is the last word on it.
@@ -60,6 +71,15 @@ vocabularies, plus ``stop_speech`` and ``stop_motion``; for the ontology's actio
 - The returned :data:`Done` resolves when the robot reports the action complete, or raises
   :class:`DriverError` if the robot reports a failure. It may raise :class:`Interrupted` after a stop.
 - ``left``/``right`` are the robot's own (its left arm, turning to its left), whatever the robot's API calls them.
+- Optionally, ``async ready()``: returns once the robot can run a script as a whole (its event stream
+  up, say), or raises :class:`DriverError` saying why not; the runner bounds it (see Readiness).
+- Optionally, ``time_limit(action) -> float | None``: how long the robot may take to complete ``action``
+  once started, derived from the action (speech length at the robot's rate, motion time; None: unknown).
+  A driver may stop the action on the robot itself at its limit and fail it; the runner waits that long
+  plus ``time_limit_grace`` (:data:`DRIVER_GRACE`) for the verdict, then stops it on the robot and
+  fails it (a long phrase is not failed at a fixed 60 s while the robot keeps talking).
+- A driver's calls are sent at most once once they may have reached the robot: one whose answer was
+  lost raises :class:`DriverError` (never re-sent; ``shared/robot_http.py`` holds it for HTTP robots).
 - Optionally, ``prepare(actions)`` (not async; it must not block): the runner calls it with a script's
   ``actionList`` when the script starts, before any action is due, so a driver may ready in the
   background what takes the robot long to take (a sound to upload); the actions come when due as ever.
@@ -114,6 +134,8 @@ def driven(ontology: onto.Ontology | None = None) -> dict[str, onto.RobotAction]
 
 
 SHUTDOWN: Final = "shutdown"
+DRIVER_GRACE: Final = 5.0  # s the runner waits past a driver's time_limit for its verdict
+READY_TIMEOUT: Final = 5.0
 DUPLICATE: Final = "duplicate: a script with this id was accepted already; it is not run again"
 
 
@@ -302,6 +324,7 @@ class _Run:
     # per channel, the turn of its last command: done when the next may go (speech: once heard)
     turns: dict[str, asyncio.Future[None]] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
+    interrupted: bool = False  # an action was cut short on the robot by something outside the stack
 
 
 class _Report:
@@ -340,6 +363,8 @@ class ScriptRunner:
         ontology: onto.Ontology | None = None,
         queue_size: int = 8,
         action_timeout: float = 60.0,
+        ready_timeout: float = READY_TIMEOUT,
+        time_limit_grace: float = DRIVER_GRACE,
         clock: Clock | None = None,
     ) -> None:
         if not isinstance(driver.limits, Limits):
@@ -348,6 +373,7 @@ class ScriptRunner:
             raise ValueError("queue_size must be at least 1")
         self.driver, self.robot, self.origin, self.emit = driver, robot, origin, emit
         self.queue_size, self.action_timeout = queue_size, action_timeout
+        self.ready_timeout, self.time_limit_grace = ready_timeout, time_limit_grace
         self.clock: Clock = clock or LoopClock()
         ontology = ontology or onto.load()
         self._specs = _arg_specs(ontology)
@@ -448,9 +474,11 @@ class ScriptRunner:
                 self._emit_script(run.script, status, by=by, run=run)
             elif run.task.exception() is not None:
                 self._emit_script(run.script, "failed", error=f"internal: {run.task.exception()!r}", run=run)
+            elif run.failures:
+                self._emit_script(run.script, "failed", error="; ".join(run.failures), run=run)
             else:
-                error = "; ".join(run.failures)
-                self._emit_script(run.script, "failed" if error else "finished", error=error, run=run)
+                status = "interrupted" if run.interrupted else "finished"
+                self._emit_script(run.script, status, run=run)
         finally:
             self._current = None
 
@@ -469,6 +497,10 @@ class ScriptRunner:
                 prepare(run.script.actionList)
             except Exception as err:  # a driver's preparation is an optimisation, never the script's end
                 log.error("prepare failed", robot=self.robot, error=_describe(err))
+        not_ready = await self._not_ready()
+        if not_ready:
+            run.failures.append(f"not started: {not_ready}")
+            return
         try:
             due = self.clock.time()  # when the next action is due, on the script's own clock
             for index, action in enumerate(run.script.actionList):
@@ -486,6 +518,38 @@ class ScriptRunner:
             for task in run.tasks:
                 task.cancel()
             await asyncio.gather(*run.tasks, return_exceptions=True)
+
+    async def _not_ready(self) -> str:
+        """Why the robot cannot run a script now (the driver's ``ready``, bounded), or ``""``.
+
+        ``ready`` is awaited in this task, not in one of its own: a robot that is ready costs the
+        script's start no turn of the loop (which would shift its clock against the other robots')."""
+        ready = getattr(self.driver, "ready", None)
+        if ready is None:
+            return ""
+        task = asyncio.current_task()
+        assert task is not None
+        expired = False
+
+        async def expire() -> None:
+            nonlocal expired
+            await self.clock.sleep(self.ready_timeout)
+            expired = True
+            task.cancel()
+
+        timer = asyncio.ensure_future(expire())
+        try:
+            await ready()
+        except asyncio.CancelledError:
+            if not expired:
+                raise
+            task.uncancel()  # the bound's own cancel; a cancel of the script meanwhile is in run.stop
+            return f"{self.robot} was not ready within {self.ready_timeout:g} s"
+        except Exception as err:
+            return _describe(err)
+        finally:
+            timer.cancel()
+        return ""
 
     def _step(self, run: _Run, index: int, action: Action) -> float | None:
         """Check ``action`` and send its commands in a task of their own; a valid Pause's seconds, else None."""
@@ -576,8 +640,11 @@ class ScriptRunner:
     async def _finish(self, report: _Report, waits: Sequence[asyncio.Task[None]]) -> None:
         results = await asyncio.gather(*waits, return_exceptions=True)
         errors = [r for r in results if isinstance(r, BaseException)]
-        if errors:
-            report.failed(_describe(errors[0]))
+        if errors and not all(isinstance(e, Interrupted) for e in errors):
+            report.failed(_describe(next(e for e in errors if not isinstance(e, Interrupted))))
+        elif errors:  # the stack's own stops cancel the script first, so this one came from elsewhere
+            report.run.interrupted = True
+            report.emit("interrupted", reason=_describe(errors[0]))
         else:
             report.emit("completed")
 
@@ -591,14 +658,33 @@ class ScriptRunner:
         except Exception as err:
             raise DriverError(_describe(err)) from err
 
+    def completion_bound(self, call: Action) -> float:
+        """Seconds ``call``'s completion is awaited once the robot took it: the driver's ``time_limit``
+        plus the grace, else ``action_timeout`` (see the module docstring)."""
+        own = getattr(self.driver, "time_limit", None)
+        limit = own(call) if own is not None else None
+        if limit is None:
+            return self.action_timeout
+        return max(0.0, float(limit)) + self.time_limit_grace
+
     async def _bounded(self, done: Done, call: Action) -> None:
-        """Await ``done``, failing if the robot reports nothing within ``action_timeout``."""
+        """Await ``done``; if the robot reports nothing within :meth:`completion_bound`, stop the
+        action on the robot and fail."""
+        bound = self.completion_bound(call)
         waiter = asyncio.ensure_future(done)
-        timer = asyncio.ensure_future(self.clock.sleep(self.action_timeout))
+        timer = asyncio.ensure_future(self.clock.sleep(bound))
         try:
             finished, _ = await asyncio.wait({waiter, timer}, return_when=asyncio.FIRST_COMPLETED)
             if waiter not in finished:
-                raise DriverError(f"{call.name}: no completion reported within {self.action_timeout:g} s")
+                waiter.cancel()
+                voice = self._driven[call.name].channel == VOICE
+                stop = self.driver.stop_speech if voice else self.driver.stop_motion
+                try:
+                    await stop()
+                    stopped = "stopped"
+                except Exception as err:
+                    stopped = f"stopping it failed: {_describe(err)}"
+                raise DriverError(f"{call.name}: no completion reported within {bound:g} s; {stopped}")
             waiter.result()
         finally:
             waiter.cancel()

@@ -33,6 +33,7 @@ one assignment, so intents keep being planned with the old models meanwhile.
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import time
 from collections.abc import Collection, Sequence
@@ -85,6 +86,9 @@ log = logs.get_logger("planner.service")
 
 
 # ---- models ----------------------------------------------------------------------------------------
+Lexicons = Path | Sequence[Path]  # one lexicon file, or several merged in order
+
+
 class ModelError(ValueError):
     """Models that cannot be served; ``problems`` names each (file, line and column where known)."""
 
@@ -93,8 +97,9 @@ class ModelError(ValueError):
         super().__init__("\n".join(self.problems))
 
 
-def load_planner(files: Sequence[Path], lexicon: Path = LEXICON) -> BehaviourPlanner:
-    """Parse, validate and compile the domain ``files`` with ``lexicon``; a ModelError names every problem."""
+def load_planner(files: Sequence[Path], lexicon: Lexicons = LEXICON) -> BehaviourPlanner:
+    """Parse, validate and compile the domain ``files`` with ``lexicon`` (one file, or several merged in
+    order: a task domain's over the shared one); a ModelError names every problem."""
     try:
         domain = load_domain(*files)
     except HddlError as err:
@@ -106,7 +111,8 @@ def load_planner(files: Sequence[Path], lexicon: Path = LEXICON) -> BehaviourPla
         planner = BehaviourPlanner(domain, lexicon=load_lexicon(lexicon))
         _warm(planner)
     except Exception as err:  # noqa: BLE001 - whatever a new model breaks, the old one must stay serving
-        problem = f"cannot compile or plan with the models and {lexicon}: {type(err).__name__}: {err}"
+        named = ", ".join(map(str, _lexicon_files(lexicon)))
+        problem = f"cannot compile or plan with the models and {named}: {type(err).__name__}: {err}"
         raise ModelError([problem]) from None
     if not planner.intents:
         raise ModelError([f"{', '.join(map(str, files))}: no task for any intent of the ontology"])
@@ -135,10 +141,16 @@ def within(root: Path, names: Sequence[str]) -> tuple[Path, ...]:
     return paths
 
 
-def _host_paths(model_root: Path, lexicon: Path) -> tuple[tuple[str, str], ...]:
-    """What a reply must not show of this host's file system, and what it shows instead: the lexicon by
+def _lexicon_files(lexicon: Lexicons) -> tuple[Path, ...]:
+    return (lexicon,) if isinstance(lexicon, Path) else tuple(lexicon)
+
+
+def _host_paths(model_root: Path, lexicon: Lexicons) -> tuple[tuple[str, str], ...]:
+    """What a reply must not show of this host's file system, and what it shows instead: each lexicon by
     its name, the model folder (resolved or as given) as nothing, so files read relative to it."""
-    pairs = {str(lexicon.resolve()): lexicon.name, str(lexicon): lexicon.name}
+    pairs = {}
+    for path in _lexicon_files(lexicon):
+        pairs.update({str(path.resolve()): path.name, str(path): path.name})
     for root in (model_root.resolve(), model_root.absolute()):
         pairs[str(root) + os.sep] = ""
     return tuple(sorted(pairs.items(), key=lambda pair: -len(pair[0])))  # the longest first
@@ -205,7 +217,7 @@ class PlannerService:
         planner: BehaviourPlanner,
         files: Sequence[Path],
         *,
-        lexicon: Path = LEXICON,
+        lexicon: Lexicons = LEXICON,
         robots: Sequence[str] | None = None,
         model_root: Path | None = None,
     ) -> None:
@@ -243,6 +255,7 @@ class PlannerService:
             on_error=self._on_bad_intent,
             on_shed=self._on_shed_intent,
             queue_size=INTENT_QUEUE,
+            inline_when_idle=True,  # an intent after a quiet spell is planned without a thread switch
             replay=True,
         )
         self.bus.queryable(keys.plan(), Intent, self._on_plan)
@@ -479,6 +492,7 @@ class PlannerService:
             log.error("models refused; the old ones stay in service", problems=err.problems)
             return self._publish_error("bad-model", self._shown(str(err)), received.key, request.id)
         self.planner, self.files = planner, files  # one assignment: the next intent plans with the new model
+        _freeze_loaded()  # the new models out of the collector's full passes, the old ones let go
         log.info(
             "models reloaded", files=[str(f) for f in files], seconds=round(time.perf_counter() - started, 3)
         )
@@ -487,10 +501,22 @@ class PlannerService:
 
 
 # ---- the process ------------------------------------------------------------------------------------
+def _freeze_loaded() -> None:
+    """Keep what is loaded now (the compiled models above all) out of the cyclic collector's full passes.
+
+    A full pass over the planner's models takes about 0.1 s on the busy 2-core test machine, and it
+    holds the interpreter while it runs: an intent arriving then waits for it. Frozen objects are never
+    collected, so what an earlier freeze kept (the models a reload replaced) is let go first.
+    """
+    gc.unfreeze()
+    gc.collect()
+    gc.freeze()
+
+
 def run(
     files: Sequence[Path] = MODELS,
     *,
-    lexicon: Path = LEXICON,
+    lexicon: Lexicons = LEXICON,
     robots: Sequence[str] | None = None,
     model_root: Path | None = None,
     config: BusConfig | None = None,
@@ -506,6 +532,7 @@ def run(
     try:
         with Bus(SERVICE, config) as bus:
             PlannerService(bus, planner, files, lexicon=lexicon, robots=robots, model_root=model_root).start()
+            _freeze_loaded()
             addressed = "the robots alive" if robots is None else list(robots)
             log.info("planner serving", files=[str(f) for f in files], robots=addressed)
             stopped = bus.serve()
