@@ -125,6 +125,17 @@ services:
       nao: { condition: service_started }
       reachy: { condition: service_started }
 
+  reactive:
+    <<: *sar
+    command: ["python", "-m", "services.reactive", "--robot", "misty", "--robot", "nao", "--robot", "reachy"]
+    environment: { <<: *env, SAR_INSTANCE: reactive, SAR_ZENOH_CONFIG: /run/secrets/reactive.json5 }
+    secrets: [reactive.json5]
+    depends_on:
+      router: { condition: service_started }
+      misty: { condition: service_started }
+      nao: { condition: service_started }
+      reachy: { condition: service_started }
+
   perception:
     <<: *sar
     command: ["python", "-m", "services.perception", "--seed", "1", "--repeat"]
@@ -147,5 +158,6 @@ secrets:
   bridge-nao.json5: { file: "${SAR_SECURE:-./.sar/secure}/roles/bridge-nao.json5" }
   bridge-reachy.json5: { file: "${SAR_SECURE:-./.sar/secure}/roles/bridge-reachy.json5" }
   decider.json5: { file: "${SAR_SECURE:-./.sar/secure}/roles/decider.json5" }
+  reactive.json5: { file: "${SAR_SECURE:-./.sar/secure}/roles/reactive.json5" }
   perception-tangram.json5: { file: "${SAR_SECURE:-./.sar/secure}/roles/perception-tangram.json5" }
 

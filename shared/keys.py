@@ -18,6 +18,9 @@ All keys live under one namespace, ``sar/<ns>/`` (a deployment, e.g. one study r
 | `sar/<ns>/alive/<service>/<instance>` | liveliness token | (presence) | every service |
 | `sar/<ns>/info/<service>/<instance>` | queryable | nothing → `ServiceInfo` (version, clock) | every service |
 | `sar/<ns>/planner/coverage` | queryable | nothing → `Coverage` (the model view) | anyone → planner |
+| `sar/<ns>/percept/<source>` | put | `Percept` (the user speaking, looking, the face) | perception → reactive |
+| `sar/<ns>/robot/<robot>/reactive` | put | `ReactiveAction` | reactive → bridge |
+| `sar/<ns>/robot/<robot>/reactive-event` | put | `ReactiveEvent` | bridge → anyone |
 
 A name chunk (namespace, source, robot, service, instance) is 1-64 characters: letters, digits, ``_``, ``-``
 and ``.``, starting with a letter or a digit. That keeps out every character Zenoh gives a meaning to
@@ -99,6 +102,18 @@ class Keys:
     def intent(self) -> str:
         return f"{self.root}/intent"
 
+    def percept(self, source: str) -> str:
+        """Where perception ``source`` says what it sees of the user moment to moment (``Percept``)."""
+        return f"{self.root}/percept/{check_name(source, 'source', wildcard=True)}"
+
+    def reactive(self, robot: str) -> str:
+        """The reactive actions for ``robot`` (``ReactiveAction``): reactive service → bridge."""
+        return self._robot(robot, "reactive")
+
+    def reactive_event(self, robot: str) -> str:
+        """What became of ``robot``'s reactive actions (``ReactiveEvent``): bridge → anyone."""
+        return self._robot(robot, "reactive-event")
+
     def script(self, robot: str) -> str:
         return self._robot(robot, "script")
 
@@ -170,10 +185,13 @@ _SHAPES: Final = {
     ("planner", "reload"): "reload",
     ("planner", "coverage"): "coverage",
     ("state", None): "state",
+    ("percept", None): "percept",
     ("robot", None, "script"): "script",
     ("robot", None, "event"): "event",
     ("robot", None, "cancel"): "cancel",
     ("robot", None, "capabilities"): "capabilities",
+    ("robot", None, "reactive"): "reactive",
+    ("robot", None, "reactive-event"): "reactive-event",
     ("alive", None, None): "alive",
     ("info", None, None): "info",
     ("error", None): "error",
@@ -190,7 +208,7 @@ def _route(namespace: str, chunks: list[str]) -> Route | None:
 
 
 def _named(namespace: str, kind: str, chunks: list[str]) -> Route:
-    if kind == "state":
+    if kind in ("state", "percept"):
         return Route(namespace, kind, source=chunks[1])
     if kind == "error":
         return Route(namespace, kind, service=chunks[1])

@@ -346,6 +346,88 @@ class Coverage(Message, kw_only=True):
     seconds: float
 
 
+# ---- the reactive layer ----------------------------------------------------------------------------
+LookTarget = Annotated[
+    str,
+    msgspec.Meta(
+        pattern=r"^[A-Za-z][A-Za-z]{0,31}$",
+        description="a look-direction wire value (upperLeft … lowerRight), or robot",
+    ),
+]
+
+
+class Face(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Where the user's face is, seen from the robot: degrees in the robot's own frame, ``yaw`` positive to
+    the robot's left, ``pitch`` positive down (where the robot turns its head to look the user in the face)."""
+
+    yaw: Annotated[float, msgspec.Meta(ge=-90, le=90)]
+    pitch: Annotated[float, msgspec.Meta(ge=-90, le=90)]
+
+
+class Percept(Message, kw_only=True):
+    """What a perception source sees of the user at this moment, for the reactive layer (no planning):
+    whether the user is ``speaking``, where the user is ``looking`` (a look direction in the robot's frame,
+    the way the robot would look to share it, or ``robot``), and where the user's ``face`` is. A field left
+    out is not known by this message; the rest of the source's picture stands."""
+
+    source: Name
+    speaking: bool | None = None
+    looking: LookTarget | None = None
+    face: Face | None = None
+
+    def __post_init__(self) -> None:
+        known = (self.speaking, self.looking, self.face)
+        _require(any(v is not None for v in known), "a percept says at least one of speaking, looking, face")
+
+
+ReactivePolicy = Literal["drop", "hold"]
+ReactiveStatus = Literal["started", "completed", "held", "dropped", "preempted", "cancelled", "failed"]
+
+
+class ReactiveAction(Message, kw_only=True):
+    """A reaction for one robot, without planning: a few ontology actions (``actionList``, Pauses between)
+    that ``rule`` of the reactive layer chose for ``behaviour`` (gaze-following, backchannel, idle, blink).
+
+    ``when_busy`` says what the robot does while a script uses a part the reaction needs: ``drop`` it, or
+    ``hold`` it (the newest of its rule) and run it once the part is free, unless ``hold_ms`` passed since
+    ``time``. ``trigger`` is the id of the percept that caused it (empty for a timed one), ``priority``
+    decides between two reactions on one part (the newer wins unless it is lower)."""
+
+    robot: Name
+    rule: Name
+    behaviour: Name
+    actionList: Annotated[tuple[Action, ...], msgspec.Meta(min_length=1, max_length=16)]
+    when_busy: ReactivePolicy = "drop"
+    hold_ms: Annotated[int, msgspec.Meta(ge=0, le=60_000)] = 0
+    priority: Priority = 0
+    trigger: Id | Literal[""] = ""
+
+
+class ReactiveEvent(Message, kw_only=True):
+    """What became of a reactive action on a robot (``action_id``), its own kind of event so that a study can
+    tell reactive motion from planned: ``started``, ``completed``; ``held`` (a script uses its ``parts``),
+    ``dropped`` (``reason``: the part was busy, it waited too long, the robot cannot do it), ``preempted``
+    (``by`` the script or reaction that took the part), ``cancelled`` (``by`` a Cancel), ``failed``
+    (``error``). Every reactive action a bridge took ends with exactly one of the last five."""
+
+    robot: Name
+    action_id: Id
+    rule: Name
+    behaviour: Name
+    status: ReactiveStatus
+    parts: tuple[Name, ...] = ()
+    reason: str = ""
+    by: str = ""
+    error: str = ""
+    trigger: Id | Literal[""] = ""
+
+    def __post_init__(self) -> None:
+        _require(
+            (self.status == "failed") == bool(self.error), "`error` is given exactly when status is failed"
+        )
+        _require(self.status != "dropped" or bool(self.reason), "a dropped reactive action needs a `reason`")
+
+
 Event = ActionEvent | ScriptEvent
 AnyMessage = (
     StateUpdate
@@ -360,6 +442,9 @@ AnyMessage = (
     | Models
     | ServiceInfo
     | Coverage
+    | Percept
+    | ReactiveAction
+    | ReactiveEvent
 )
 MESSAGE_TYPES: Final = typing.get_args(AnyMessage)
 

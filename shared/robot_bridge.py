@@ -10,6 +10,8 @@ On the bus (keys from ``shared/keys.py``):
 - ``robot/<robot>/cancel`` (Cancel) → the runner: the named script, or everything and stop the robot.
 - ``robot/<robot>/event`` ← every ScriptEvent and ActionEvent, continuing the script's trace.
 - ``robot/<robot>/capabilities`` (queryable) → Capabilities (with the robot's substitutes).
+- ``robot/<robot>/reactive`` (ReactiveAction) → the reactive arbiter beside the runner
+  (``shared/reactive_arbiter.py``); ``robot/<robot>/reactive-event`` ← every ReactiveEvent.
 - ``error/<service>`` ← an ``Error`` (``malformed``) for a script or cancel that does not decode.
 
 Over HTTP (as the original system took scripts), when given an address (``--http HOST:PORT``):
@@ -58,11 +60,14 @@ from shared.messages import (
     Event,
     Id,
     MessageError,
+    ReactiveAction,
+    ReactiveEvent,
     ScriptEvent,
     decode,
     encode,
 )
 from shared.paper_script import is_message, read_script
+from shared.reactive_arbiter import Arbiter
 from shared.robots import RobotEntry
 from shared.script_runner import Driver, ScriptRunner
 
@@ -190,6 +195,7 @@ class RobotBridge:
         self.loop = asyncio.new_event_loop()
         self._thread = threading.Thread(target=self.loop.run_forever, name=f"{service} loop", daemon=True)
         self.runner: ScriptRunner | None = None
+        self.arbiter: Arbiter | None = None
         self._running: asyncio.Task[None] | None = None
         self._http: web.AppRunner | None = None
 
@@ -219,6 +225,13 @@ class RobotBridge:
             keys.cancel(robot), Cancel, self._on_cancel, on_error=self._on_malformed, never_shed=True
         )
         self.bus.queryable(keys.capabilities(robot), None, lambda *_: self.capabilities())
+        self.bus.subscribe(
+            keys.reactive(robot),
+            ReactiveAction,
+            self._on_reactive,
+            on_error=self._on_malformed,
+            on_shed=self._on_shed_reactive,
+        )
         # What is loaded by now lives as long as the bridge: out of the collector's full passes, which
         # would otherwise stop the loop (and the robot's next command) for milliseconds at a time.
         gc.collect()
@@ -253,8 +266,14 @@ class RobotBridge:
 
     async def _start(self) -> None:
         driver = await self.connection.open()
+        self.arbiter = Arbiter(driver, robot=self.robot, origin=self.bus.origin, emit=self._emit_reactive)
         self.runner = ScriptRunner(
-            driver, robot=self.robot, origin=self.bus.origin, emit=self._emit, queue_size=self.queue_size
+            driver,
+            robot=self.robot,
+            origin=self.bus.origin,
+            emit=self._emit,
+            queue_size=self.queue_size,
+            parts=self.arbiter,
         )
         self._running = asyncio.get_running_loop().create_task(self.runner.run())
         if self.http is not None:
@@ -267,6 +286,8 @@ class RobotBridge:
                     await asyncio.wait_for(self.runner.close(), CLOSE_TIMEOUT)
                 except TimeoutError:
                     log.error("the script runner did not stop in time", robot=self.robot)
+            if self.arbiter is not None:
+                await asyncio.wait_for(self.arbiter.close(), CLOSE_TIMEOUT)
             if self._running is not None:
                 self._running.cancel()  # done already, unless the runner hung above
                 await asyncio.gather(self._running, return_exceptions=True)
@@ -298,6 +319,17 @@ class RobotBridge:
     def _on_cancel(self, cancel: Cancel, _: Received) -> None:
         log.info("cancel", script_id=cancel.script_id, reason=cancel.reason)
         self._hand_over(self._started.cancel, cancel)
+
+    def _on_reactive(self, action: ReactiveAction, _: Received) -> None:
+        assert self.arbiter is not None, "the bridge is not started"
+        self._hand_over(self.arbiter.submit, action)
+
+    def _on_shed_reactive(self, action: ReactiveAction, _: Received) -> None:
+        assert self.arbiter is not None, "the bridge is not started"
+        self._hand_over(self.arbiter.shed, action)
+
+    def _emit_reactive(self, event: ReactiveEvent) -> None:
+        self.bus.publish(self.bus.keys.reactive_event(self.robot), event)
 
     @property
     def _started(self) -> ScriptRunner:

@@ -282,6 +282,22 @@ def _problem(action: Action, specs: Sequence[_ArgSpec]) -> str:
     return ""
 
 
+argument_specs = _arg_specs
+action_problem = _problem
+
+
+class PartsHook(Protocol):
+    """What else drives the robot beside scripts (the reactive arbiter, ``shared/reactive_arbiter.py``):
+    told when a script starts (awaited in the script's task before its first action), when it ends, and
+    when everything is cancelled (a Cancel without a script id, or the runner closing: ``shutdown``)."""
+
+    async def script_starts(self, script: ActionScript) -> None: ...
+
+    def script_ends(self, script: ActionScript) -> None: ...
+
+    def cancel_all(self, by: str) -> None: ...
+
+
 # ---- the runner ------------------------------------------------------------------------------------
 @dataclass(slots=True)
 class _Queued:
@@ -341,6 +357,7 @@ class ScriptRunner:
         queue_size: int = 8,
         action_timeout: float = 60.0,
         clock: Clock | None = None,
+        parts: PartsHook | None = None,
     ) -> None:
         if not isinstance(driver.limits, Limits):
             raise TypeError("a driver must declare its limits (shared.robot_limits.Limits)")
@@ -349,6 +366,7 @@ class ScriptRunner:
         self.driver, self.robot, self.origin, self.emit = driver, robot, origin, emit
         self.queue_size, self.action_timeout = queue_size, action_timeout
         self.clock: Clock = clock or LoopClock()
+        self.parts = parts
         ontology = ontology or onto.load()
         self._specs = _arg_specs(ontology)
         self._driven = driven(ontology)
@@ -386,6 +404,8 @@ class ScriptRunner:
     def cancel(self, cancel: Cancel) -> None:
         """Stop the script ``cancel`` names, running or queued; without one, everything (see above)."""
         stopped = self._stop(cancel.script_id, cancel.id)
+        if self.parts is not None and cancel.script_id is None:
+            self.parts.cancel_all(cancel.id)
         if not stopped and cancel.script_id is None:  # an emergency stop stops the robot even when idle
             task = asyncio.get_running_loop().create_task(self._halt())
             self._halts.add(task)
@@ -416,6 +436,8 @@ class ScriptRunner:
         """Cancel what runs and what is queued (``by`` "shutdown"), and stop :meth:`run`."""
         self._closed = True
         self._stop(None, SHUTDOWN)
+        if self.parts is not None:
+            self.parts.cancel_all(SHUTDOWN)
         self._wake.set()
         while self._current is not None or self._halts:
             await asyncio.sleep(0.01)
@@ -453,6 +475,8 @@ class ScriptRunner:
                 self._emit_script(run.script, "failed" if error else "finished", error=error, run=run)
         finally:
             self._current = None
+            if self.parts is not None:
+                self.parts.script_ends(run.script)
 
     async def _halt(self) -> None:
         for stop in (self.driver.stop_speech, self.driver.stop_motion):
@@ -463,6 +487,8 @@ class ScriptRunner:
 
     # ---- one script --------------------------------------------------------------------------------
     async def _execute(self, run: _Run) -> None:
+        if self.parts is not None:  # in the script's task, so a preemption or cancel also ends this wait
+            await self.parts.script_starts(run.script)
         prepare = getattr(self.driver, "prepare", None)
         if prepare is not None:  # before anything is due: what the robot may ready in advance
             try:

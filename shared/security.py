@@ -24,8 +24,11 @@ the router sends on to it). The roles, each a username (``users``):
 - ``bridge-<robot>``: its robot's scripts and cancels in, its robot's events out, answers its robot's
   ``capabilities``. It may also put scripts and cancels on its own robot's keys: its HTTP endpoint sends
   what it takes through the bus so that it is recorded like the rest.
-- ``perception-<source>``: writes ``state/<source>`` only; hears the scripts (a simulated user reacts).
+- ``perception-<source>``: writes ``state/<source>`` and ``percept/<source>`` only; hears the scripts (a
+  simulated user reacts).
 - ``decider``: reads state, publishes intents.
+- ``reactive``: reads percepts, publishes reactive actions (``robot/*/reactive``); a bridge takes its
+  robot's and publishes what became of them (``robot/<robot>/reactive-event``).
 - ``observer``: reads everything and who is present (recorder, ``sar trace``, ``sar up``); writes nothing
   but its own errors.
 - ``console``: an observer that also publishes intents and cancels and asks ``planner/plan``, ``state``
@@ -96,6 +99,7 @@ def users(robots: Sequence[str], sources: Sequence[str] = DEFAULT_SOURCES) -> li
     return [
         "planner",
         "decider",
+        "reactive",
         "observer",
         "console",
         "operator",
@@ -143,6 +147,12 @@ def _grants(user: str) -> _Grants:
         return _Grants(
             publish=("intent", "error/decider"), subscribe=("state/*",), announce=("alive/decider/*",)
         )
+    if user == "reactive":
+        return _Grants(
+            publish=("robot/*/reactive", "error/reactive"),
+            subscribe=("percept/*",),
+            announce=("alive/reactive/*",),
+        )
     if user == "observer":
         return _Grants(
             publish=("error/recorder", "error/trace"),
@@ -167,11 +177,12 @@ def _grants(user: str) -> _Grants:
         return _Grants(
             publish=(
                 f"{robot}/event",
+                f"{robot}/reactive-event",
                 f"{robot}/script",  # its HTTP endpoint's scripts, through the bus to itself
                 f"{robot}/cancel",
                 *(f"error/{s}" for s in bridge_services(robot_name)),
             ),
-            subscribe=(f"{robot}/script", f"{robot}/cancel"),
+            subscribe=(f"{robot}/script", f"{robot}/cancel", f"{robot}/reactive"),
             serve=(f"{robot}/capabilities",),
             asked=("robot/*/capabilities",),
             announce=tuple(f"alive/{s}/*" for s in bridge_services(robot_name)),
@@ -179,7 +190,7 @@ def _grants(user: str) -> _Grants:
     if user.startswith("perception-"):
         source = user.removeprefix("perception-")
         return _Grants(
-            publish=(f"state/{source}", "error/perception", f"error/{source}"),
+            publish=(f"state/{source}", f"percept/{source}", "error/perception", f"error/{source}"),
             subscribe=("robot/*/script",),
             announce=("alive/perception/*", f"alive/{source}/*"),
         )

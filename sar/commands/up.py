@@ -12,7 +12,7 @@ whose simulator is not installed here is said and left out, bridge and all.
 
 Services start in waves, each once the one before has announced itself on the bus (its liveliness
 token), so nothing is published before its consumers listen: the observers (recorder, trace), then the
-planner and the robots, then the decider, then perception. They stop in the reverse order, observers
+planner and the robots, then the decider and the reactive layer, then perception. They stop in the reverse order, observers
 last, so the trace and the recording see the end. Ctrl-C, SIGTERM or the end of ``--duration`` stop the
 stack; ``sar/supervisor.py`` has the restart policy (a dead service is restarted with backoff; one in a
 crash loop stops the stack with exit 1).
@@ -131,12 +131,15 @@ def robot_services(robots: Robots) -> list[Service]:
 
 def services(seed: int, out: Path, robots: Robots | None = None) -> list[Service]:
     """The stack ``sar up`` runs (and ``compose.yaml`` runs the same way, with :data:`CONTAINERS`)."""
+    robots = robots or Robots()
+    names = [e.name for e in (registry.robots() if robots.entries is None else robots.entries)]
     return [
         Service("recorder", "services.recorder", ("--out", str(out)), wave=0, observer=True),
         Service("trace", "sar.cli", ("trace",), wave=0, announces=False, observer=True, trace=True),
         Service("planner", "services.planner", wave=1),
-        *robot_services(robots or Robots()),
+        *robot_services(robots),
         Service("decider", "services.decider", wave=2),
+        Service("reactive", "services.reactive", tuple(a for n in names for a in ("--robot", n)), wave=2),
         Service("perception", "services.perception", ("--seed", str(seed), "--repeat"), wave=3),
     ]
 
@@ -153,7 +156,7 @@ def role_of(service: Service) -> str | None:
     if service.module.endswith(".simulator"):
         return None  # a robot simulator speaks its robot's protocol, not Zenoh
     module = service.module.removeprefix("services.")
-    if module in ("planner", "decider", "console"):
+    if module in ("planner", "decider", "reactive", "console"):
         return module
     if module in ("recorder", "sar.cli"):
         return "observer"

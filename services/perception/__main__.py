@@ -7,6 +7,7 @@ import sys
 
 from services.perception.sdk import Perception
 from services.perception.service import SimulatedPerception
+from services.perception.signals import Signals
 from services.perception.simulated import Session, Temperament
 from shared import logs
 from shared.bus import BusError
@@ -23,6 +24,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--source", default="tangram", help="the state source to publish as (%(default)s)")
     parser.add_argument("--no-warm-up", action="store_true", help="start with the task, not the warm-up")
     parser.add_argument("--repeat", action="store_true", help="begin a new figure when one is done")
+    parser.add_argument(
+        "--no-percepts", action="store_true", help="publish state only, no percepts for the reactive layer"
+    )
     args = parser.parse_args(argv)
     if args.rate <= 0:
         parser.error("--rate must be positive")
@@ -36,7 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with Perception(args.source, config, service="perception") as perception:
             session = Session(args.seed, temperament, perception.ontology)
-            SimulatedPerception(perception, session, args.rate, args.repeat).run()
+            signals = None if args.no_percepts else Signals(args.seed)
+            SimulatedPerception(perception, session, args.rate, args.repeat, signals).run()
     except (BusError, KeyExprError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1

@@ -9,6 +9,13 @@ A plug-in is any process that knows something about the task or the user and say
         p.set(task_state="error", next_move="small-blue-triangle spin clockwise")   # `_` stands for `-`
         p.update({"task-state": "on-track"}, cleared=["next-move"])                  # both at once
         p.clear("gaze")                             # the source no longer knows where the user looks
+        p.perceive(speaking=True, looking="lowerLeft", face=(5.0, -3.0))   # a Percept, for the reactive layer
+
+State (``set``, ``update``, ``clear``) is what the planner and decider reason over. A *percept*
+(``perceive``) is what the user does moment to moment, for the reactive layer (``services/reactive``):
+whether they speak, where they look (a look direction in the robot's frame, the way the robot would turn
+to share it, or ``robot``), where their face is (yaw positive to the robot's left, pitch positive down,
+in degrees). It goes on ``sar/<ns>/percept/<source>``.
 
 Descriptors and values are the ontology's (``shared/ontology.toml``): level 1-4, rapport, affect, gaze,
 task-state, next-move (``piece move [target]``), utterance, script-step. Everything is checked before it is
@@ -27,7 +34,9 @@ from shared import ontology as onto
 from shared.bus import Bus
 from shared.config import BusConfig
 from shared.keys import check_name
-from shared.messages import StateUpdate, StateValue
+from shared.messages import Face, Percept, StateUpdate, StateValue
+
+ROBOT = "robot"  # ``looking`` when the user looks at the robot
 
 
 class PerceptionError(ValueError):
@@ -87,6 +96,9 @@ class Perception:
         self.ontology = ontology or onto.load()
         self.bus = Bus(service or source, config)
         self._key = self.bus.keys.state(source)
+        self._percept_key = self.bus.keys.percept(source)
+        looks = self.ontology.symbols("look-direction").values()
+        self._looks = frozenset({*(str(v.value) for v in looks), ROBOT})
         self.bus.announce()
 
     def set(self, **facts: StateValue) -> StateUpdate:
@@ -108,6 +120,32 @@ class Perception:
         update = StateUpdate(origin=self.bus.origin, source=self.source, facts=facts, cleared=cleared)
         self.bus.publish(self._key, update)
         return update
+
+    def perceive(
+        self,
+        *,
+        speaking: bool | None = None,
+        looking: str | None = None,
+        face: tuple[float, float] | Face | None = None,
+    ) -> Percept:
+        """Publish what the user does now (any of the three; see the module docstring); the percept sent."""
+        problems = []
+        if looking is not None and looking not in self._looks:
+            problems.append(f"looking cannot be {looking!r} (allowed: {', '.join(sorted(self._looks))})")
+        if isinstance(face, tuple):
+            yaw, pitch = face
+            if not (-90 <= yaw <= 90 and -90 <= pitch <= 90):
+                problems.append(f"face {face!r}: yaw and pitch are degrees in -90..90")
+            face = Face(yaw=float(yaw), pitch=float(pitch))
+        if speaking is None and looking is None and face is None:
+            problems.append("a percept needs speaking, looking or face")
+        if problems:
+            raise PerceptionError(problems)
+        percept = Percept(
+            origin=self.bus.origin, source=self.source, speaking=speaking, looking=looking, face=face
+        )
+        self.bus.publish(self._percept_key, percept)
+        return percept
 
     def close(self) -> None:
         self.bus.close()

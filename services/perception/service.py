@@ -4,7 +4,9 @@ Each tick (``rate`` per second) steps the :class:`~services.perception.simulated
 what it observed through the perception SDK (source ``tangram`` by default, service ``perception``). The
 session hears every intent a robot is sent a script for (``robot/*/script``; once for all the robots it
 goes to), so the robot's behaviour changes what the simulated user does next. With ``repeat``, a finished
-figure is followed by a new one (the next seed).
+figure is followed by a new one (the next seed). Beside the state, each tick publishes the user's
+percepts (speaking, where they look, their face: ``services/perception/signals.py``) for the reactive
+layer, from the same seed.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from collections import deque
 from dataclasses import replace
 
 from services.perception.sdk import Perception
+from services.perception.signals import Signals
 from services.perception.simulated import Session
 from shared import logs
 from shared.bus import Received
@@ -26,8 +29,16 @@ log = logs.get_logger("perception.service")
 class SimulatedPerception:
     """A session published through ``perception``; :meth:`run` serves until SIGINT or SIGTERM."""
 
-    def __init__(self, perception: Perception, session: Session, rate: float, repeat: bool = False) -> None:
+    def __init__(
+        self,
+        perception: Perception,
+        session: Session,
+        rate: float,
+        repeat: bool = False,
+        signals: Signals | None = None,
+    ) -> None:
         self.perception, self.session, self.period, self.repeat = perception, session, 1.0 / rate, repeat
+        self.signals = signals
         self._lock = threading.Lock()  # the session is stepped on one thread and hears on another
         self._stop = threading.Event()
         self._heard: deque[str] = deque(maxlen=64)  # intents heard lately
@@ -69,7 +80,9 @@ class SimulatedPerception:
             self.session = replace(self.session, seed=self.session.seed + 1)
             log.info("new session", seed=self.session.seed)
         observation = self.session.step()
-        if observation is None:
-            return
-        self.perception.update(observation.facts, observation.cleared)
-        log.info("observed", note=observation.note, facts=observation.facts, cleared=observation.cleared)
+        if observation is not None:
+            self.perception.update(observation.facts, observation.cleared)
+            log.info("observed", note=observation.note, facts=observation.facts, cleared=observation.cleared)
+        signal = self.signals.step(self.session.gaze) if self.signals is not None else None
+        if signal is not None:
+            self.perception.perceive(speaking=signal.speaking, looking=signal.looking, face=signal.face)

@@ -117,6 +117,11 @@ class Session:
         self._wait = self.temperament.warm_up_ticks  # ticks until the next one
         self.finished = False
 
+    @property
+    def gaze(self) -> str:
+        """Where the user looks now (task, robot, away), as perception last reported it."""
+        return self._user.gaze
+
     # ---- stepping ------------------------------------------------------------------------------------
     def step(self) -> Observation | None:
         """The next tick: what perception sees change, or None."""
