@@ -23,12 +23,16 @@ from shared.messages import (
     Decomposition,
     Error,
     Event,
+    Face,
     Intent,
     IntentCoverage,
     MessageError,
     Models,
     Origin,
     Outcome,
+    Percept,
+    ReactiveAction,
+    ReactiveEvent,
     ScriptEvent,
     ServiceInfo,
     StateUpdate,
@@ -165,6 +169,31 @@ SAMPLES = [
         behaviours=123,
         seconds=0.5,
     ),
+    Percept(
+        origin=ORIGIN, source="tangram", speaking=False, looking="lowerLeft", face=Face(yaw=4.5, pitch=-2)
+    ),
+    ReactiveAction(
+        origin=ORIGIN,
+        robot="misty",
+        rule="follow-gaze",
+        behaviour="gaze-following",
+        actionList=(Action("LookInDirection", ("lowerLeft",)),),
+        when_busy="hold",
+        hold_ms=1500,
+        priority=30,
+        trigger="p1",
+    ),
+    ReactiveEvent(
+        origin=ORIGIN,
+        robot="misty",
+        action_id="a1",
+        rule="follow-gaze",
+        behaviour="gaze-following",
+        status="dropped",
+        parts=("head",),
+        reason="part busy: head (s1) used by a script",
+        trigger="p1",
+    ),
     Error(origin=ORIGIN, error="malformed", message="bad Intent at $.priority", key="sar/lab/intent"),
 ]
 
@@ -217,7 +246,18 @@ def test_the_intent_id_flows_into_scripts_and_events() -> None:
         intent_id_of(m) == INTENT.id
         for m in SAMPLES
         if not isinstance(
-            m, StateUpdate | Intent | Cancel | Capabilities | Error | Models | ServiceInfo | Coverage
+            m,
+            StateUpdate
+            | Intent
+            | Cancel
+            | Capabilities
+            | Error
+            | Models
+            | ServiceInfo
+            | Coverage
+            | Percept
+            | ReactiveAction
+            | ReactiveEvent,
         )
     )
     assert intent_id_of(SAMPLES[0]) is None
