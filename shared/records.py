@@ -48,6 +48,9 @@ from shared.messages import (
     Intent,
     MessageError,
     Outcome,
+    Percept,
+    ReactiveAction,
+    ReactiveEvent,
     StateUpdate,
     decode,
     encode,
@@ -65,6 +68,9 @@ _CARRIES: Final[dict[str, tuple[str, Any]]] = {
     "cancel": ("Cancel", Cancel),
     "outcome": ("Outcome", Outcome),
     "error": ("Error", Error),
+    "percept": ("Percept", Percept),
+    "reactive": ("ReactiveAction", ReactiveAction),
+    "reactive-event": ("ReactiveEvent", ReactiveEvent),
 }
 _ANY: Final = ("AnyMessage", AnyMessage)
 _TYPES: Final = dict([*_CARRIES.values(), _ANY])

@@ -198,7 +198,7 @@ def _env() -> dict[str, str]:
 TRACE_LINE = re.compile(r"^\s*(?:[0-9a-f]{8}\s+)?(?:\d\d:\d\d:\d\d\.\d+|\+\d+\.\d+s)\s+([a-z]+)\s")
 FLOWING = {"state", "intent", "script", "event"}
 STARTED = re.compile(r"^sar up: started (\S+) \(pid (\d+)\)$", re.M)
-SERVICES = {"recorder", "trace", "console", "planner", "decider", "perception"}
+SERVICES = {"recorder", "trace", "console", "planner", "decider", "reactive", "perception"}
 # The registry's robots whose simulators can run here (a vendor's program may not be installed).
 RUNNABLE = [e for e in registry.robots() if not e.simulator.program or shutil.which(e.simulator.program)]
 ROBOTS = {e.name for e in RUNNABLE}

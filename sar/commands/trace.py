@@ -8,9 +8,14 @@
       3f2a9c1d   +0.010s  event      misty 8a1b2c3d script started
       3f2a9c1d   +0.011s  event      misty 8a1b2c3d [0] SayText started
 
+    10:31:03.201  percept    tangram: looking=lowerLeft
+    10:31:03.202  reaction   misty 5e6f7a8b follow-gaze (gaze-following, hold 1500 ms): LookInDirection lowerLeft
+    10:31:03.204  reactive   misty 5e6f7a8b follow-gaze started [head]
+
 Messages of no intent (state, cancels, errors) show their own time; those of an intent are indented under
 it, with its short id and the time since the intent (from the messages' own ``time``). A payload that is
-no valid message shows as ``malformed`` with the reason. ``--json`` prints each message as the recorder's
+no valid message shows as ``malformed`` with the reason. The reactive layer's messages are kinds of their
+own (``percept``, ``reaction``, ``reactive``), so planned and reactive motion never read alike. ``--json`` prints each message as the recorder's
 JSON line instead. Ctrl-C (or SIGTERM) stops it.
 """
 
@@ -41,6 +46,9 @@ from shared.messages import (
     Intent,
     Message,
     Outcome,
+    Percept,
+    ReactiveAction,
+    ReactiveEvent,
     ScriptEvent,
     StateUpdate,
     decode,
@@ -193,6 +201,26 @@ def _error(msg: Error) -> str:
     return f"{msg.origin} {msg.error}: {msg.message}{about}"
 
 
+def _percept(msg: Percept) -> str:
+    parts = [] if msg.speaking is None else ["speaking" if msg.speaking else "silent"]
+    parts += [f"looking={msg.looking}"] if msg.looking else []
+    parts += [f"face=({msg.face.yaw:g},{msg.face.pitch:g})"] if msg.face else []
+    return f"{msg.source}: {' '.join(parts)}"
+
+
+def _reaction(msg: ReactiveAction) -> str:
+    actions = ", ".join(" ".join([a.name, *map(str, a.args)]) for a in msg.actionList)
+    busy = f"hold {msg.hold_ms} ms" if msg.when_busy == "hold" else "drop if busy"
+    return f"{msg.robot} {_short(msg.id)} {msg.rule} ({msg.behaviour}, {busy}): {actions}"
+
+
+def _reactive_event(msg: ReactiveEvent) -> str:
+    detail = msg.error or msg.reason
+    tail = f": {detail}" if detail else (f" by {_short(msg.by)}" if msg.by else "")
+    parts = f" [{', '.join(msg.parts)}]" if msg.parts and msg.status in ("started", "held") else ""
+    return f"{msg.robot} {_short(msg.action_id)} {msg.rule} {msg.status}{parts}{tail}"
+
+
 _DESCRIBE: Final[dict[type, Callable[[Any], str]]] = {
     StateUpdate: _state,
     Intent: _intent,
@@ -203,8 +231,13 @@ _DESCRIBE: Final[dict[type, Callable[[Any], str]]] = {
     Cancel: _cancel,
     Capabilities: _capabilities,
     Error: _error,
+    Percept: _percept,
+    ReactiveAction: _reaction,
+    ReactiveEvent: _reactive_event,
 }
 _KINDS: Final = {
+    ReactiveAction: "reaction",
+    ReactiveEvent: "reactive",
     StateUpdate: "state",
     ActionScript: "script",
     ActionEvent: "event",
