@@ -380,6 +380,7 @@ class Percept(Message, kw_only=True):
         _require(any(v is not None for v in known), "a percept says at least one of speaking, looking, face")
 
 
+OptionalId = Annotated[str, msgspec.Meta(pattern=r"^([A-Za-z0-9][A-Za-z0-9_.:\-]{0,127})?$")]
 ReactivePolicy = Literal["drop", "hold"]
 ReactiveStatus = Literal["started", "completed", "held", "dropped", "preempted", "cancelled", "failed"]
 
@@ -400,7 +401,7 @@ class ReactiveAction(Message, kw_only=True):
     when_busy: ReactivePolicy = "drop"
     hold_ms: Annotated[int, msgspec.Meta(ge=0, le=60_000)] = 0
     priority: Priority = 0
-    trigger: Id | Literal[""] = ""
+    trigger: OptionalId = ""
 
 
 class ReactiveEvent(Message, kw_only=True):
@@ -419,7 +420,7 @@ class ReactiveEvent(Message, kw_only=True):
     reason: str = ""
     by: str = ""
     error: str = ""
-    trigger: Id | Literal[""] = ""
+    trigger: OptionalId = ""
 
     def __post_init__(self) -> None:
         _require(

@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with Perception(args.source, config, service="perception") as perception:
             session = Session(args.seed, temperament, perception.ontology)
-            signals = None if args.no_percepts else Signals(args.seed)
+            signals = None if args.no_percepts else Signals(args.seed, 1.0 / args.rate)
             SimulatedPerception(perception, session, args.rate, args.repeat, signals).run()
     except (BusError, KeyExprError) as err:
         print(f"error: {err}", file=sys.stderr)

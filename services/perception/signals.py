@@ -8,7 +8,7 @@ where the session says the user looks (the ``gaze`` state: task, robot, away). E
   (``down``) and the picture card (``lowerRight``); looking away, somewhere off the table (``left``,
   ``right``, ``up``, ...); at the robot, ``robot``. Directions are in the robot's frame, the way the robot
   would turn to look where the user looks;
-- ``speaking``: the user talks now and then, in turns of a few ticks (more often while looking at the
+- ``speaking``: the user talks now and then, in turns of a few seconds (more often while looking at the
   robot), so there are pauses to acknowledge;
 - ``face``: where the user's face is from the robot (yaw, pitch in degrees), drifting a little.
 
@@ -17,6 +17,7 @@ Its generator is its own (seeded from the session's seed), so adding it changes 
 
 from __future__ import annotations
 
+import math
 import random
 from dataclasses import dataclass
 
@@ -38,21 +39,23 @@ class Signal:
 
 @dataclass(frozen=True, slots=True)
 class Habits:
-    """How the simulated user's eyes, voice and head move: chances per tick, lengths in ticks."""
+    """How the simulated user's eyes, voice and head move: rates per second, lengths in seconds (so the
+    user behaves alike whatever the tick rate)."""
 
-    glance: float = 0.2  # the eyes move on, at the task or away
-    talk: float = 0.05  # a turn of speech begins
-    talk_to_robot: float = 0.25  # ... while looking at the robot
-    turn_ticks: tuple[int, int] = (2, 6)  # how long a turn of speech lasts
-    move_head: float = 0.1  # the face moves
+    glance: float = 0.35  # the eyes move on, at the task or away
+    talk: float = 0.12  # a turn of speech begins
+    talk_to_robot: float = 0.6  # ... while looking at the robot
+    turn_s: tuple[float, float] = (1.0, 4.0)  # how long a turn of speech lasts
+    move_head: float = 0.2  # the face moves
     face_spread: float = 8.0  # degrees of yaw the face wanders (one standard deviation)
 
 
 class Signals:
-    """One simulated user's percepts; :meth:`step` once per tick with the session's gaze."""
+    """One simulated user's percepts; :meth:`step` once per tick (``period_s`` apart) with the session's gaze."""
 
-    def __init__(self, seed: int, habits: Habits | None = None) -> None:
+    def __init__(self, seed: int, period_s: float = 0.5, habits: Habits | None = None) -> None:
         self.habits = habits or Habits()
+        self.period_s = period_s
         self._rng = random.Random(f"signals {seed}")
         self._looking: str | None = None
         self._speaking = False
@@ -76,7 +79,7 @@ class Signals:
     def _next_look(self, gaze: str) -> str | None:
         want = ROBOT if gaze == ROBOT else AT_TASK if gaze == "task" else AWAY
         moved = self._looking not in want if isinstance(want, tuple) else self._looking != want
-        if moved or (isinstance(want, tuple) and self._rng.random() < self.habits.glance):
+        if moved or (isinstance(want, tuple) and self._chance(self.habits.glance)):
             looking = self._look(gaze)
             if looking != self._looking:
                 self._looking = looking
@@ -96,14 +99,19 @@ class Signals:
                 self._speaking = False
                 return False
             return None
-        if self._rng.random() < (h.talk_to_robot if gaze == ROBOT else h.talk):
-            self._speaking, self._talk_left = True, self._rng.randint(*h.turn_ticks)
+        if self._chance(h.talk_to_robot if gaze == ROBOT else h.talk):
+            turn = self._rng.uniform(*h.turn_s)
+            self._speaking, self._talk_left = True, max(1, round(turn / self.period_s))
             return True
         return None
 
+    def _chance(self, per_second: float) -> bool:
+        """Whether something that happens ``per_second`` times a second on average happens this tick."""
+        return self._rng.random() < 1 - math.exp(-per_second * self.period_s)
+
     def _next_face(self) -> Face | None:
         h = self.habits
-        if self._rng.random() >= h.move_head:
+        if not self._chance(h.move_head):
             return None
         yaw = max(-40.0, min(40.0, self._rng.gauss(0.0, h.face_spread)))
         pitch = max(-30.0, min(30.0, self._rng.gauss(-4.0, 4.0)))
