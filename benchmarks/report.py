@@ -70,6 +70,11 @@ SOURCES = (
         "benchmarks/overload.py",
         "intents at 200 to 5,000/s: every one answered, how many planned and how many overloaded",
     ),
+    Source(
+        "reactive.md",
+        "benchmarks/reactive.py",
+        "percept to reactive action, the reactive state machine, and script actions delayed by reactions",
+    ),
 )
 NOT_RECORDED = {
     "benchmarks/bus_latency.py": "one bus hop between two processes through a router; prints, writes no file",

@@ -13,8 +13,8 @@ The policy
 ----------
 - **A script owns its parts from its start to its end.** When a script starts, it reserves every part
   its ``actionList`` uses; a reaction running on one of them is stopped at once (``preempted``, ``by`` the
-  script; if it was speaking, its speech is stopped before the script's first action goes out) and sends
-  nothing more. Reactions on the parts the script leaves alone go on (a blink while the robot speaks).
+  script; if it was speaking, its speech is stopped before the script's first speech goes out, while
+  the script's other parts go on at once) and sends nothing more. Reactions on the parts the script leaves alone go on (a blink while the robot speaks).
 - **A reaction that needs a reserved part** is dropped (``when_busy = "drop"``: ``dropped``, reason part
   busy) or held (``"hold"``: ``held``; the newest of its rule is kept, an older one ``dropped`` as
   superseded). When the script ends, the held reactions whose parts are free run (``started``), oldest
@@ -23,10 +23,11 @@ The policy
   ``priority``, in which case the newer is dropped.
 - **A Cancel of everything** (no script id) stops every reaction, running or held (``cancelled``, ``by`` the
   Cancel), and for ``quiet_s`` after it every new reaction is dropped: a stopped robot stays still.
-- **The bound.** A reaction never makes a script's action wait for it: the script's commands go out at
-  their due times whatever runs; what a script start may wait for is the synchronous preemption above
-  and, only when a reaction was speaking, the driver's ``stop_speech``. ``benchmarks/reactive.py``
-  measures it against the same scripts without reactions.
+- **The bound.** The runner never waits for a reaction: a script's commands go out at their due times
+  whatever runs, and only its first speech may wait, for ``stop_speech``, when a reaction was speaking.
+  What is left is the robot's own: a reaction's command still in flight when the script's goes out
+  (one per part at most). ``benchmarks/reactive.py`` measures what reactions add, action by action,
+  against the same scripts run alone (``docs/reactive.md`` states the bound from it).
 
 Every reactive action the arbiter took gets exactly one final event: ``completed``, ``dropped``,
 ``preempted``, ``cancelled`` or ``failed``.
@@ -138,8 +139,9 @@ class Arbiter:
         self._final(action, "dropped", reason="overloaded: the bridge's queue of reactive actions is full")
 
     # ---- the runner's parts hook (shared.script_runner.PartsHook) ----------------------------------
-    async def script_starts(self, script: ActionScript) -> None:
-        """``script`` takes its parts: stop the reactions on them (their speech first, if any)."""
+    def script_starts(self, script: ActionScript) -> dict[str, asyncio.Future[None]]:
+        """``script`` takes its parts: stop the reactions on them now. If one was speaking, its speech is
+        stopped, and the script's first voice command waits for that (the future answered for ``voice``)."""
         calls, _ = self._realise(script.actionList, lenient=True)
         parts = self._parts_of(calls)
         for part in parts:
@@ -148,12 +150,17 @@ class Arbiter:
         for reaction in {self._running[p] for p in parts if p in self._running}:
             stop_speech |= reaction.speaking
             self._interrupt(reaction, "preempted", by=script.id)
-        if stop_speech:  # the runner speaks only to a silent robot: silence the reaction's speech first
-            self.counts.speech_stops += 1
-            try:
-                await self.driver.stop_speech()
-            except Exception as err:
-                log.error("stop speech failed", robot=self.robot, error=str(err))
+        if not stop_speech:
+            return {}
+        # The runner speaks only to a silent robot: its first speech waits for this, nothing else does.
+        self.counts.speech_stops += 1
+        return {VOICE: self._spawn(self._stop_speech())}
+
+    async def _stop_speech(self) -> None:
+        try:
+            await self.driver.stop_speech()
+        except Exception as err:
+            log.error("stop speech failed", robot=self.robot, error=str(err))
 
     def script_ends(self, script: ActionScript) -> None:
         """``script`` frees its parts; the held reactions run once the runner has had its turn."""

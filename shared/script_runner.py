@@ -288,10 +288,11 @@ action_problem = _problem
 
 class PartsHook(Protocol):
     """What else drives the robot beside scripts (the reactive arbiter, ``shared/reactive_arbiter.py``):
-    told when a script starts (awaited in the script's task before its first action), when it ends, and
-    when everything is cancelled (a Cancel without a script id, or the runner closing: ``shutdown``)."""
+    told when a script starts (before its first action; it answers, per part, a future that is done when
+    that part is free for the script, e.g. once a reaction's speech was stopped), when it ends, and when
+    everything is cancelled (a Cancel without a script id, or the runner closing: ``shutdown``)."""
 
-    async def script_starts(self, script: ActionScript) -> None: ...
+    def script_starts(self, script: ActionScript) -> Mapping[str, asyncio.Future[None]]: ...
 
     def script_ends(self, script: ActionScript) -> None: ...
 
@@ -487,8 +488,8 @@ class ScriptRunner:
 
     # ---- one script --------------------------------------------------------------------------------
     async def _execute(self, run: _Run) -> None:
-        if self.parts is not None:  # in the script's task, so a preemption or cancel also ends this wait
-            await self.parts.script_starts(run.script)
+        if self.parts is not None:  # parts still to be freed for this script: its first command there waits
+            run.turns.update(self.parts.script_starts(run.script))
         prepare = getattr(self.driver, "prepare", None)
         if prepare is not None:  # before anything is due: what the robot may ready in advance
             try:
