@@ -368,6 +368,7 @@ def compare(entry: RobotEntry, scripts: list[ActionScript], scale: float, seed: 
         "added_max_first": max((d for k, d in added.items() if k in first), default=0.0),
         "added_max_later": max((d for k, d in added.items() if k not in first), default=0.0),
         "noise_max": max(abs(d) for d in noise),
+        "noise_p50": statistics.median(noise),
         "over_1ms": sum(d > 1.0 for d in added.values()),
         "over_bound": sum(d > BOUND_MS for d in added.values()),
         "noise_over_bound": sum(abs(d) > BOUND_MS for d in noise),
@@ -437,7 +438,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "| robot | actions | lateness alone p50 ms | with reactions p50 ms | with reactions max ms | "
         "added p50 / p99 ms | added max ms (due at start / later) | added > 1 ms | added > bound | "
-        "alone vs alone: max ms, > bound | reactions taken | run | dropped | held | "
+        "alone vs alone: p50, max ms, > bound | reactions taken | run | dropped | held | "
         "preempted by a script | speech stopped |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -447,7 +448,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['robot']} | {r['actions']} | {r['alone_p50']:.2f} | {r['beside_p50']:.2f} | "
             f"{r['beside_max']:.2f} | {r['added_p50']:.2f} / {r['added_p99']:.2f} | {r['added_max']:.2f} "
             f"({r['added_max_first']:.2f} / {r['added_max_later']:.2f}) | {r['over_1ms']} | "
-            f"{r['over_bound']} | {r['noise_max']:.2f}, {r['noise_over_bound']} | {c.received} | {c.started} | {c.dropped} | {c.held} | "
+            f"{r['over_bound']} | {r['noise_p50']:.2f}, {r['noise_max']:.2f}, {r['noise_over_bound']} | {c.received} | {c.started} | {c.dropped} | {c.held} | "
             f"{r['preempted_by_script']} | {c.speech_stops} |"
         )
     lines += [
