@@ -89,6 +89,11 @@ SOURCES = (
         "client's advanced subscriber logged once that it missed one sample on `outcome` and could not "
         "recover it; RSS grew by 79 MiB in the recorder, 30 MiB in each bridge, 8 MiB in the planner.",
     ),
+    Source(
+        "reactive.md",
+        "benchmarks/reactive.py",
+        "percept to reactive action, the reactive state machine, and script actions delayed by reactions",
+    ),
 )
 NOT_RECORDED = {
     "benchmarks/bus_latency.py": "one bus hop between two processes through a router; prints, writes no file",

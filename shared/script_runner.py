@@ -304,6 +304,23 @@ def _problem(action: Action, specs: Sequence[_ArgSpec]) -> str:
     return ""
 
 
+argument_specs = _arg_specs
+action_problem = _problem
+
+
+class PartsHook(Protocol):
+    """What else drives the robot beside scripts (the reactive arbiter, ``shared/reactive_arbiter.py``):
+    told when a script starts (before its first action; it answers, per part, a future that is done when
+    that part is free for the script, e.g. once a reaction's speech was stopped), when it ends, and when
+    everything is cancelled (a Cancel without a script id, or the runner closing: ``shutdown``)."""
+
+    def script_starts(self, script: ActionScript) -> Mapping[str, asyncio.Future[None]]: ...
+
+    def script_ends(self, script: ActionScript) -> None: ...
+
+    def cancel_all(self, by: str) -> None: ...
+
+
 # ---- the runner ------------------------------------------------------------------------------------
 @dataclass(slots=True)
 class _Queued:
@@ -366,6 +383,7 @@ class ScriptRunner:
         ready_timeout: float = READY_TIMEOUT,
         time_limit_grace: float = DRIVER_GRACE,
         clock: Clock | None = None,
+        parts: PartsHook | None = None,
     ) -> None:
         if not isinstance(driver.limits, Limits):
             raise TypeError("a driver must declare its limits (shared.robot_limits.Limits)")
@@ -375,6 +393,7 @@ class ScriptRunner:
         self.queue_size, self.action_timeout = queue_size, action_timeout
         self.ready_timeout, self.time_limit_grace = ready_timeout, time_limit_grace
         self.clock: Clock = clock or LoopClock()
+        self.parts = parts
         ontology = ontology or onto.load()
         self._specs = _arg_specs(ontology)
         self._driven = driven(ontology)
@@ -412,6 +431,8 @@ class ScriptRunner:
     def cancel(self, cancel: Cancel) -> None:
         """Stop the script ``cancel`` names, running or queued; without one, everything (see above)."""
         stopped = self._stop(cancel.script_id, cancel.id)
+        if self.parts is not None and cancel.script_id is None:
+            self.parts.cancel_all(cancel.id)
         if not stopped and cancel.script_id is None:  # an emergency stop stops the robot even when idle
             task = asyncio.get_running_loop().create_task(self._halt())
             self._halts.add(task)
@@ -442,6 +463,8 @@ class ScriptRunner:
         """Cancel what runs and what is queued (``by`` "shutdown"), and stop :meth:`run`."""
         self._closed = True
         self._stop(None, SHUTDOWN)
+        if self.parts is not None:
+            self.parts.cancel_all(SHUTDOWN)
         self._wake.set()
         while self._current is not None or self._halts:
             await asyncio.sleep(0.01)
@@ -481,6 +504,8 @@ class ScriptRunner:
                 self._emit_script(run.script, status, run=run)
         finally:
             self._current = None
+            if self.parts is not None:
+                self.parts.script_ends(run.script)
 
     async def _halt(self) -> None:
         for stop in (self.driver.stop_speech, self.driver.stop_motion):
@@ -491,6 +516,8 @@ class ScriptRunner:
 
     # ---- one script --------------------------------------------------------------------------------
     async def _execute(self, run: _Run) -> None:
+        if self.parts is not None:  # parts still to be freed for this script: its first command there waits
+            run.turns.update(self.parts.script_starts(run.script))
         prepare = getattr(self.driver, "prepare", None)
         if prepare is not None:  # before anything is due: what the robot may ready in advance
             try:

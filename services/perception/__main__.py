@@ -11,6 +11,7 @@ import sys
 
 from services.perception.sdk import Perception
 from services.perception.service import SimulatedPerception
+from services.perception.signals import Signals
 from services.perception.simulated import Session, Temperament
 from services.perception.tea import TeaSession, TeaTemperament
 from shared import logs
@@ -37,6 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--source", default=None, help="the state source to publish as (default: the domain)")
     parser.add_argument("--no-warm-up", action="store_true", help="start with the task, not the warm-up")
     parser.add_argument("--repeat", action="store_true", help="begin a new figure when one is done")
+    parser.add_argument(
+        "--no-percepts", action="store_true", help="publish state only, no percepts for the reactive layer"
+    )
     args = parser.parse_args(argv)
     if args.rate <= 0:
         parser.error("--rate must be positive")
@@ -51,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with Perception(args.source or args.domain, config, service="perception") as perception:
             session = session_type(args.seed, temperament, perception.ontology)
-            SimulatedPerception(perception, session, args.rate, args.repeat).run()
+            signals = None if args.no_percepts else Signals(args.seed, 1.0 / args.rate)
+            SimulatedPerception(perception, session, args.rate, args.repeat, signals).run()
     except (BusError, KeyExprError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
