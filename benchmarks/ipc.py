@@ -6,6 +6,11 @@ project's verifier. Results go to ``benchmarks/results/ipc.md`` (and the raw row
 
     python benchmarks/ipc.py [--timeout 10] [--jobs 2] [--domains Childsnack,Transport] [--tracks total-order]
                              [--per-domain N]   # a sample: N problems per domain, evenly spaced by name
+                             [--cpu-time]       # the limit counts the worker's CPU seconds, not wall-clock
+
+``--cpu-time`` is for a shared, busy machine, where a wall-clock limit measures the other users' load:
+each worker then runs on the process's CPU clock (the planner's deadlines and the reported times are
+CPU seconds of that process), so a problem gets the same computation whatever else runs.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ DEFAULT_SET = ROOT.parent / "shared" / "benchmarks" / "ipc2020"
 RESULTS = ROOT / "benchmarks" / "results"
 TRACKS = ("total-order", "partial-order")
 VERIFY_GRACE = 60.0  # seconds past the limit a worker may take to verify its plan before it is killed
+CPU_WALL_FACTOR = 20  # with --cpu-time: wall-clock seconds per CPU second before a worker is killed
 
 
 def problems(
@@ -52,8 +58,11 @@ def problems(
     return found
 
 
-def run_one(domain_file: str, problem_file: str, timeout: float) -> dict:
+def run_one(domain_file: str, problem_file: str, timeout: float, cpu_time: bool = False) -> dict:
     """Parse, plan and verify one problem in this process; the result as a JSON-able row."""
+    if cpu_time:
+        # Before the planner is imported, so every deadline it sets and checks reads the CPU clock.
+        time.perf_counter = time.process_time
     sys.path.insert(0, str(ROOT))
     from services.planner.io.parser import load_domain, load_problem
     from services.planner.search import plan
@@ -110,12 +119,15 @@ def deep_call(fn, *args):  # noqa: ANN001, ANN201 - a thin helper for the verifi
     return out["value"]
 
 
-def run_subprocess(domain_file: Path, problem_file: Path, timeout: float) -> dict:
-    """One problem in a fresh interpreter, killed if it overruns its limit by more than a grace period."""
+def run_subprocess(domain_file: Path, problem_file: Path, timeout: float, cpu_time: bool = False) -> dict:
+    """One problem in a fresh interpreter, killed if it overruns its limit by more than a grace period
+    (on the wall clock: with ``cpu_time``, a generous multiple of the CPU limit)."""
     cmd = [sys.executable, __file__, "--one", str(domain_file), str(problem_file), "--timeout", str(timeout)]
+    cmd += ["--cpu-time"] if cpu_time else []
+    wall = timeout * CPU_WALL_FACTOR if cpu_time else timeout
     start = time.perf_counter()
     try:
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout + VERIFY_GRACE, cwd=ROOT)
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=wall + VERIFY_GRACE, cwd=ROOT)
     except subprocess.TimeoutExpired as err:
         out = err.stdout.decode() if isinstance(err.stdout, bytes) else (err.stdout or "")
         partial = [ln for ln in out.splitlines() if ln.startswith("{")]
@@ -177,10 +189,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", type=Path, default=DEFAULT_SET, help="the ipc2020 benchmark folder")
     ap.add_argument("--out", type=Path, default=RESULTS / "ipc.md")
     ap.add_argument("--resume", action="store_true", help="keep the rows of an interrupted run (<out>.jsonl)")
+    ap.add_argument("--cpu-time", action="store_true", help="limit and times in CPU seconds per worker")
     ap.add_argument("--one", nargs=2, metavar=("DOMAIN", "PROBLEM"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.one:
-        print(json.dumps(run_one(args.one[0], args.one[1], args.timeout)))
+        print(json.dumps(run_one(args.one[0], args.one[1], args.timeout, args.cpu_time)))
         return 0
     if not args.set.is_dir():
         print(f"skipped: the IPC 2020 benchmark set is not at {args.set}")
@@ -196,8 +209,8 @@ def main(argv: list[str] | None = None) -> int:
     done = _load_rows(log) if args.resume else []
     if not args.resume:
         log.write_text("")
-    rows = _run_all(todo, args.timeout, args.jobs, done, log)
-    report = _report(rows, args.timeout, args.jobs)
+    rows = _run_all(todo, args.timeout, args.jobs, done, log, args.cpu_time)
+    report = _report(rows, args.timeout, args.jobs, args.cpu_time)
     args.out.write_text(report)
     args.out.with_suffix(".json").write_text(json.dumps(rows, indent=1))
     print(report)
@@ -211,7 +224,12 @@ def _load_rows(log: Path) -> list[dict]:
 
 
 def _run_all(
-    todo: list[tuple[str, str, Path, Path]], timeout: float, jobs: int, done: list[dict], log: Path
+    todo: list[tuple[str, str, Path, Path]],
+    timeout: float,
+    jobs: int,
+    done: list[dict],
+    log: Path,
+    cpu_time: bool = False,
 ) -> list[dict]:
     """Run every problem of ``todo`` not already in ``done``. Each finished row is appended to ``log``
     at once, so an interrupted run can be resumed with ``--resume``."""
@@ -221,7 +239,7 @@ def _run_all(
 
     def one(job: tuple[str, str, Path, Path]) -> dict:
         track, dom, dfile, pfile = job
-        row = run_subprocess(dfile, pfile, timeout)
+        row = run_subprocess(dfile, pfile, timeout, cpu_time)
         row.update(track=track, domain=dom, problem=pfile.name)
         with lock:
             rows.append(row)
@@ -243,11 +261,12 @@ def _run_all(
     return sorted(rows, key=lambda r: order.get((r["track"], r["domain"], r["problem"]), len(order)))
 
 
-def _report(rows: list[dict], timeout: float, jobs: int) -> str:
+def _report(rows: list[dict], timeout: float, jobs: int, cpu_time: bool = False) -> str:
+    clock = "CPU seconds of the worker process" if cpu_time else "s wall-clock"
     head = [
         "# IPC 2020 HTN benchmarks",
         "",
-        f"Time limit {timeout:g} s per problem (parse + search), {jobs} jobs at once, strategy `first`. "
+        f"Time limit {timeout:g} {clock} per problem (parse + search), {jobs} jobs at once, strategy `first`. "
         "A problem counts as solved when a plan was found within the limit; `valid` counts the solved "
         "ones the verifier accepted. Times are parse + search of solved problems.",
         "",

@@ -66,7 +66,9 @@ class Hoister:
         for a in domain.actions:
             adds, dels = effect_predicates(a.effect)
             self.changed |= adds | dels
-        self._action_demands: dict[int, list[Lit]] = {}  # by id of a subtask of the domain
+        # By (action, arguments): a value key, so a subtask freed and another allocated at its address
+        # (an initial network's, planned and dropped) can never be given the wrong demands.
+        self._action_demands: dict[tuple[str, tuple[str, ...]], list[Lit]] = {}
         self.reach = self._reach()
         self._may_delete_found: dict[str, frozenset[DeleteTemplate]] | None = None
         self.start: dict[str, frozenset[Template]] = {t: frozenset() for t in self.methods}
@@ -128,13 +130,14 @@ class Hoister:
         action = self.actions.get(sub.name)
         if action is not None:
             # An action's demands never change while the fixpoint runs: work them out once per subtask.
-            found = self._action_demands.get(id(sub))
+            key = (sub.name, sub.args)
+            found = self._action_demands.get(key)
             if found is None:
                 found = []
                 if len(action.params) == len(sub.args):
                     mapping = {p.name: t for p, t in zip(action.params, sub.args, strict=True)}
                     found = conjuncts(substitute(action.precondition, mapping, fresh))
-                self._action_demands[id(sub)] = found
+                self._action_demands[key] = found
             return found
         if sub.name in self.start and all(len(m.task_args) == len(sub.args) for m in self.methods[sub.name]):
             return [_instance(t, sub.args) for t in sorted(self.start[sub.name], key=repr)]

@@ -103,7 +103,9 @@ class ReachyDriver:
         self.speech_scale = speech_scale  # what ``sleep`` times a sound's length by (a faster simulation)
         if upload is None:  # a daemon on this computer can play a file by its path: no upload to wait for
             upload = urlsplit(client.url).hostname not in LOCAL_HOSTS
-        self.sounds_here = None if upload else Path(tempfile.mkdtemp(prefix="sar-reachy-sounds-"))
+        # The folder goes with the driver (or at exit at the latest): a test run makes hundreds of drivers.
+        self._sounds_dir = None if upload else tempfile.TemporaryDirectory(prefix="sar-reachy-sounds-")
+        self.sounds_here = None if self._sounds_dir is None else Path(self._sounds_dir.name)
         self.pose = Pose()  # the last pose commanded
         self._lock = asyncio.Lock()  # one move sent at a time
         self._motion: _Motion | None = None
