@@ -455,7 +455,7 @@ def test_beyond_the_loopback_the_console_needs_a_token() -> None:
         env={**os.environ, "PYTHONPATH": str(ROOT), "SAR_HTTP_TOKEN": ""},
     )
     assert done.returncode == 2
-    assert "beyond the loopback: give it a token" in done.stderr
+    assert "reachable from other machines: set SAR_HTTP_TOKEN" in done.stderr
 
 
 def test_with_a_token_every_request_needs_it() -> None:
@@ -469,14 +469,27 @@ def test_with_a_token_every_request_needs_it() -> None:
             "--listen",
             f"127.0.0.1:{port}",
             "--token",
-            "s3cret",
+            "s3cret-console-token",
             config=config,
             ready="console",
         ):
             url = f"http://127.0.0.1:{port}/"
             assert http(url + "api/vocabulary").status_code == 401
             assert http(url + "api/vocabulary", headers={"Authorization": "Bearer wrong"}).status_code == 401
-            assert http(url + "api/vocabulary", headers={"Authorization": "Bearer s3cret"}).status_code == 200
-            opened = http(url + "?token=s3cret")
-            assert opened.status_code == 302 and "sar_console=s3cret" in opened.headers["set-cookie"]
-            assert http(url + "api/vocabulary", headers={"Cookie": "sar_console=s3cret"}).status_code == 200
+            assert (
+                http(
+                    url + "api/vocabulary", headers={"Authorization": "Bearer s3cret-console-token"}
+                ).status_code
+                == 200
+            )
+            opened = http(url + "?token=s3cret-console-token")
+            assert (
+                opened.status_code == 302
+                and "sar_console=s3cret-console-token" in opened.headers["set-cookie"]
+            )
+            assert (
+                http(
+                    url + "api/vocabulary", headers={"Cookie": "sar_console=s3cret-console-token"}
+                ).status_code
+                == 200
+            )

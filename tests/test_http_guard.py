@@ -64,6 +64,16 @@ def test_each_rule(headers: dict[str, str], loopback: bool, token: str | None, s
     assert (refusal[0] if refusal else None) == status, refusal
 
 
+def test_a_pages_cookie_stands_for_the_token() -> None:
+    assert http_guard.refusal_of(LOCAL, True, TOKEN, TOKEN) is None
+    assert http_guard.refusal_of(LOCAL, True, TOKEN, TOKEN[:-1] + "y") == (401, ANY_401)
+    assert http_guard.refusal_of({**LOCAL, "Authorization": "Bearer wrong"}, True, TOKEN, TOKEN)[0] == 401
+    assert http_guard.refusal_of({**LOCAL, "Origin": "http://evil.example"}, True, TOKEN, TOKEN)[0] == 403
+
+
+ANY_401 = "this endpoint needs its token: Authorization: Bearer <SAR_HTTP_TOKEN>"
+
+
 def test_an_exposed_endpoint_needs_a_token_of_some_length() -> None:
     http_guard.check_exposure("127.0.0.1", {})
     http_guard.check_exposure("::1", {})
@@ -72,6 +82,9 @@ def test_an_exposed_endpoint_needs_a_token_of_some_length() -> None:
     with pytest.raises(http_guard.ExposureError, match="SAR_HTTP_TOKEN is 5 characters: use at least 16"):
         http_guard.check_exposure("0.0.0.0", {"SAR_HTTP_TOKEN": "short"})  # noqa: S104
     http_guard.check_exposure("0.0.0.0", {"SAR_HTTP_TOKEN": TOKEN})  # noqa: S104
+    http_guard.check_exposure("0.0.0.0", {}, given=TOKEN)  # noqa: S104 - the console's --token
+    with pytest.raises(http_guard.ExposureError, match="the token is 6 characters"):
+        http_guard.check_exposure("0.0.0.0", {}, given="s3cret")  # noqa: S104
 
 
 # ---- a real bridge ---------------------------------------------------------------------------------

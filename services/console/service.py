@@ -14,7 +14,8 @@
 | `POST /api/cancel` | one robot's script, or every robot's, cancelled | puts `robot/<robot>/cancel` |
 | `POST /api/session` | a recording (JSONL or MCAP) read into the live view's entries | |
 
-Bad input is a 400 whose ``error`` names the field. Who may call it: ``services/console/guard.py``.
+Bad input is a 400 whose ``error`` names the field. Who may call it: ``shared/http_guard.py`` (the
+stack's one guard; here with the page's cookie, and JSON for whatever changes something).
 The service announces itself (``alive/console/<instance>``) once the page is served.
 """
 
@@ -23,7 +24,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import os
 import signal
 import sys
 import tempfile
@@ -34,7 +34,6 @@ import msgspec
 from aiohttp import web
 
 from services.console import vocabulary
-from services.console.guard import Guard
 from services.console.hub import Hub
 from shared import http_guard, logs
 from shared.bus import Bus, BusError, RawSample, Received
@@ -63,6 +62,10 @@ SERVICE: Final = "console"
 STATIC: Final = Path(__file__).with_name("static")
 MAX_RECORDING: Final = 256 * 1024 * 1024
 BATCH_SECONDS: Final = 0.05  # server-sent events are flushed this often at most
+COOKIE: Final = "sar_console"  # carries the token once the page was opened with /?token=
+# What changes something is JSON, which a cross-site form cannot send; a recording is uploaded as bytes.
+JSON: Final = frozenset({"application/json"})
+BODIES: Final = {"*": JSON, "/api/session": JSON | {"application/octet-stream"}}
 log = logs.get_logger("console")
 
 
@@ -320,7 +323,7 @@ def parse_listen(text: str) -> tuple[str, int]:
 
 
 async def serve(config: BusConfig, host: str, port: int, token: str | None) -> int:
-    guard = Guard(host, port, token)
+    guard = http_guard.guard(host, token, cookie=COOKIE, bodies=BODIES)
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -329,7 +332,7 @@ async def serve(config: BusConfig, host: str, port: int, token: str | None) -> i
     with Bus(SERVICE, config) as bus:
         console = Console(bus, hub)
         console.start()
-        app = web.Application(middlewares=[guard.middleware], client_max_size=MAX_RECORDING)
+        app = web.Application(middlewares=[guard], client_max_size=MAX_RECORDING)
         console.routes(app)
         runner = web.AppRunner(app, access_log=None, handler_cancellation=True)
         await runner.setup()
@@ -369,10 +372,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     logs.configure(SERVICE, config.instance, config.log_level)
     host, port = args.listen
-    token = args.token or os.environ.get(http_guard.TOKEN_ENV) or None
     try:
-        Guard(host, port, token)
-    except ValueError as err:
+        token = http_guard.token_from(given=args.token)
+        http_guard.check_exposure(host, given=token, what="the console")
+    except http_guard.ExposureError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     try:

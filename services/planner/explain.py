@@ -80,19 +80,12 @@ def _decomposition(
     )
 
 
-# Each compiled method's listing, worked out on its first plan; the entry holds the method, so its id
-# cannot be reused while the entry lasts.
-_LISTINGS: dict[int, tuple[Any, tuple[int, ...]]] = {}
-
-
 def _listing(method: CMethod) -> tuple[int, ...]:
     """The offsets of ``method``'s children (declaration positions) in the order a plan lists them."""
-    entry = _LISTINGS.get(id(method))
-    if entry is None:
-        if len(_LISTINGS) >= 4096:  # many models in one process (tests, a service reloading)
-            _LISTINGS.clear()
-        entry = _LISTINGS[id(method)] = (method, method.method.network.listing())
-    return entry[1]
+    listing = method.listing
+    if listing is None:
+        listing = method.listing = method.method.network.listing()
+    return listing
 
 
 def bound_facts(templates: Sequence[tuple[str, tuple]], values: Sequence[str]) -> tuple[str, ...]:

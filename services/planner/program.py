@@ -88,6 +88,7 @@ class CMethod:
         "facts",
         "walk_seen",
         "late",
+        "listing",
     )
 
     def __init__(self, method: Method, index: int) -> None:
@@ -111,6 +112,9 @@ class CMethod:
         self.facts: tuple[tuple[str, tuple[int | tuple[str], ...]], ...] = ()
         self.walk_seen: dict[tuple[str, ...], Any] = {}  # what treewalk.py's walk remembers, by bindings
         self.late = False  # whether some parameters are bound late, right before a later subtask
+        # The children's positions as a plan lists them (TaskNetwork.listing), set by explain.py on the
+        # first plan that uses the method: most methods of a big model never appear in a plan.
+        self.listing: tuple[int, ...] | None = None
 
 
 class LateStep:
