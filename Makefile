@@ -45,13 +45,19 @@ lint: $(STAMP)
 
 # Bytecode is written even where the environment says not to: else every run compiles the project and
 # pytest rewrites every test module again (~13 s on the 2-core test machine).
+# Both run in parallel workers (pytest-xdist), two per core: most tests wait on the processes and sockets
+# they start, so a serial run keeps one core only 45% busy. --dist loadfile keeps each file in one worker,
+# so a module's router and services start once. docs/testing.md has the rules a test must keep for this.
+WORKERS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 2) * 2 )))
+PYTEST := PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n $(WORKERS) --dist loadfile
 test: lint
-	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest
+	$(PYTEST)
 
-# Everything but the tests marked slow (IPC 2020 sweeps, the compare harness, sar up, the original's models
-# plan by plan) and the browser tests.
+# The quick tier: everything but the tests marked slow (the IPC 2020 sweeps, the compare harness, sar up,
+# the original's models plan by plan, the long fuzz runs, load sweeps), soak and browser (the console in
+# Chromium, its 1-minute load test); hypothesis's "fast" profile (tests/conftest.py): a quarter of the examples.
 test-fast: lint
-	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -m "not slow and not browser"
+	$(PYTEST) -m "not slow and not soak and not browser" --hypothesis-profile=fast
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/ipc.py

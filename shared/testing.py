@@ -41,8 +41,8 @@ from shared.config import BusConfig
 from shared.messages import Action, ActionScript, Intent, Outcome
 
 ROOT = Path(__file__).resolve().parents[1]
-START_TIMEOUT = 10.0
-WAIT_TIMEOUT = 10.0
+START_TIMEOUT = 30.0
+WAIT_TIMEOUT = 30.0
 """How long a test waits for what should come; generous, as it costs time only when a test fails."""
 PROBE_ROOT = "sar-testing/probe"
 """Outside ``sar/``: no subscription of the stack (not even ``sar/<ns>/**``) ever sees a probe."""
@@ -119,7 +119,7 @@ class RouterProcess:
         self._log.flush()
         return (Path(self._dir.name) / "log").read_text(errors="replace")
 
-    def close(self, timeout: float = 5.0) -> int:
+    def close(self, timeout: float = 20.0) -> int:
         """Stop the router (SIGTERM, then SIGKILL) and remove its files; its exit code."""
         code = _stop(self.process, timeout)
         self._log.close()
@@ -184,8 +184,8 @@ class ServiceProcess:
         self._log.seek(0)
         return self._log.read().decode(errors="replace")
 
-    def stop(self, timeout: float = 5.0) -> int:
-        """SIGTERM, then SIGKILL after ``timeout`` s; the exit code (negative: killed by that signal)."""
+    def stop(self, timeout: float = 20.0) -> int:
+        """SIGTERM, then SIGKILL after ``timeout`` s (generous: a busy machine's parallel test run); the exit code (negative: killed by that signal)."""
         return _stop(self.process, timeout)
 
     def __enter__(self) -> ServiceProcess:

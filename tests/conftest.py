@@ -1,5 +1,5 @@
 """Shared test fixtures: where the shared benchmark data lives, and a skip when it is absent; a start-up
-cache of the session's own."""
+cache of the run's own; the hypothesis profiles of the two tiers (docs/testing.md)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,13 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# `make test` runs hypothesis's defaults ("full"); `make test-fast` passes --hypothesis-profile=fast, a
+# quarter of the examples (tests/fuzzing.py's SHORT runs scale with it). Both are derandomized where
+# tests/fuzzing.py says so; neither changes what a test asserts.
+settings.register_profile("full", settings())
+settings.register_profile("fast", max_examples=25)
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 IPC2020 = SHARED / "benchmarks" / "ipc2020"
@@ -23,10 +30,16 @@ def need(path: Path) -> Path:
 
 @pytest.fixture(autouse=True, scope="session")
 def session_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """The start-up cache (shared/cache.py) of this session, not the user's: every process the tests
-    start inherits it, also those under `sar up`, which passes no SAR_* variable of ours on."""
+    """The start-up cache (shared/cache.py) of this run, not the user's: every process the tests start
+    inherits it, also those under `sar up`, which passes no SAR_* variable of ours on. Under
+    pytest-xdist the workers share one (the cache is safe for processes starting together,
+    tests/test_cache.py), so the models are compiled once per run, not once per worker."""
     saved = {k: os.environ.get(k) for k in ("XDG_CACHE_HOME", "SAR_CACHE_DIR")}
-    os.environ["XDG_CACHE_HOME"] = str(tmp_path_factory.mktemp("xdg-cache"))
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    cache = shared / "xdg-cache"
+    cache.mkdir(mode=0o700, exist_ok=True)
+    os.environ["XDG_CACHE_HOME"] = str(cache)
     os.environ.pop("SAR_CACHE_DIR", None)
     yield
     for key, value in saved.items():

@@ -1,11 +1,13 @@
 """What every fuzz test shares: reproducible hypothesis settings, and a bound on each example's time and
 memory.
 
-The short runs in ``make test`` are derandomized (a fixed seed) with no example database, so a run in CI
-tries the same inputs as a run here; the long runs are marked ``slow``. Each example runs under
-:func:`bounded` (warm any lazy start-up, such as the parser's tables, before: tracemalloc slows it): over :data:`EXAMPLE_SECONDS` of wall time it fails as a hang (SIGALRM, so it stops even
-an input that never returns), and the memory it allocates (tracemalloc's peak) must stay under
-:data:`EXAMPLE_BYTES`.
+The short runs (:data:`SHORT_EXAMPLES`: twice the hypothesis profile's examples, so 200 in ``make test``
+and 50 in ``make test-fast``, tests/conftest.py) are derandomized (a fixed seed) with no example
+database, so a run in CI tries the same inputs as a run here; the long runs are marked ``slow``. Each
+example runs under :func:`bounded` (warm any lazy start-up, such as the parser's tables, before:
+tracemalloc slows it): over :data:`EXAMPLE_SECONDS` of wall time it fails as a hang (SIGALRM, so it
+stops even an input that never returns), and the memory it allocates (tracemalloc's peak) must stay
+under :data:`EXAMPLE_BYTES`.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from typing import Final
 
 from hypothesis import HealthCheck, Phase, settings
 
-SHORT_EXAMPLES: Final = 200
+SHORT_EXAMPLES: Final = 2 * settings.default.max_examples  # the profile is loaded before tests import this
 LONG_EXAMPLES: Final = 5000
 EXAMPLE_SECONDS: Final = 5.0  # far above any example's time on the busy 2-core machine (milliseconds)
 EXAMPLE_BYTES: Final = 32 * 1024 * 1024  # inputs are at most a few hundred KiB; a copy or two of them

@@ -40,7 +40,10 @@ def router() -> Iterator[RouterProcess]:
         yield r  # type: ignore[misc]
 
 
-@pytest.mark.parametrize("rate", [500, 1000, 2000])
+# The quick tier floods at the highest rate only; make test sweeps all three (a load sweep, like the IPC's).
+@pytest.mark.parametrize(
+    "rate", [pytest.param(500, marks=pytest.mark.slow), pytest.param(1000, marks=pytest.mark.slow), 2000]
+)
 def test_intents_far_faster_than_the_planner_plans_each_get_exactly_one_outcome(
     router: RouterProcess, rate: int
 ) -> None:

@@ -17,7 +17,7 @@ import pytest
 
 from shared.bus import Bus, RawSample
 from shared.config import BusConfig
-from shared.testing import ServiceProcess, run_service, start_router
+from shared.testing import ServiceProcess, run_service, start_router, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 LEVEL3 = {"level": 3, "task-state": "error", "next-move": "yellow-square slide up"}
@@ -144,7 +144,11 @@ def test_echo_names_the_field_of_a_malformed_message(stack: Stack) -> None:
     echo = stack.start("echo", "intent", "--count", "1", "--timeout", "20")
     bad = b'{"type":"Intent","id":"x1","origin":{"service":"t","instance":"t"},"time":"2024-01-01T00:00:00Z","intent":"instruct","priority":"high"}'
     with Bus("t", replace(stack.config, instance="t-bad")) as bus:
-        bus.publish_raw(bus.keys.intent(), RawSample(bad))
+        # "echoing" is printed once echo declared its subscription, which may not have reached the router
+        # yet: put again until echo took one (it ends after --count 1)
+        while echo.poll() is None:
+            bus.publish_raw(bus.keys.intent(), RawSample(bad))
+            wait_until(lambda: echo.poll() is not None, timeout=0.2)
     out, _ = echo.communicate(timeout=30)
     assert echo.returncode == 0
     assert out.startswith("sar/t-intro/intent  malformed: bad Intent on sar/t-intro/intent at $.priority")

@@ -187,7 +187,9 @@ def test_a_cancel_over_http_stops_the_script_and_the_robots_speech(bridged: Brid
     script = {
         "intent": "instruct",
         "description": "long",
-        "actionList": [{"name": "SayText", "args": [LONG]}],
+        # ten times over: still being said when the cancel comes, however busy the machine (the cancel
+        # ends it, so a passing run does not wait for it)
+        "actionList": [{"name": "SayText", "args": [" ".join([LONG] * 10)]}],
     }
     script_id = bridged.post("/script", script).json()["script_id"]
     bridged.wait(
