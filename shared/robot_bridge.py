@@ -66,7 +66,9 @@ from shared.paper_script import is_message, read_script
 from shared.robots import RobotEntry
 from shared.script_runner import Driver, ScriptRunner
 
-START_TIMEOUT: Final = 10.0
+# Opening the connection includes starting a simulated robot (--simulate): Reachy Mini's daemon alone
+# takes seconds, and over 10 s on a busy 2-core machine running the tests in parallel.
+START_TIMEOUT: Final = 60.0
 CLOSE_TIMEOUT: Final = 5.0
 LOOPBACK: Final = "127.0.0.1"
 log = logs.get_logger("robot_bridge")
@@ -205,7 +207,14 @@ class RobotBridge:
     def start(self) -> None:
         """Start the loop thread (client, runner, HTTP), then the bus subscriptions and the queryable."""
         self._thread.start()
-        asyncio.run_coroutine_threadsafe(self._start(), self.loop).result(START_TIMEOUT)
+        started = asyncio.run_coroutine_threadsafe(self._start(), self.loop)
+        try:
+            started.result(START_TIMEOUT)
+        except FutureTimeout:
+            started.cancel()
+            raise TimeoutError(
+                f"the {self.robot} connection ({self.connection.address}) did not open in {START_TIMEOUT:g} s"
+            ) from None
         keys, robot = self.bus.keys, self.robot
         self.bus.subscribe(
             keys.script(robot),

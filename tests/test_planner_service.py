@@ -459,6 +459,7 @@ def test_a_burst_of_intents_is_planned_fast_with_none_lost(served) -> None:
         client.bus.publish(client.bus.keys.intent(), msg)
         time.sleep(0.005)
     assert wait_until(lambda: len({o.intent_id for o in client.outcomes} & set(sent)) == len(sent), 5)
+    assert wait_until(lambda: len({s.intent_id for s, _ in client.scripts} & set(sent)) == len(sent))
     arrived = {s.intent_id: at for s, at in client.scripts if s.intent_id in sent}
     assert len(arrived) == len(sent)
     latency = sorted((arrived[i] - sent[i]) / 1e6 for i in sent)
