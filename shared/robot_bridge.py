@@ -66,8 +66,8 @@ from shared.paper_script import is_message, read_script
 from shared.robots import RobotEntry
 from shared.script_runner import Driver, ScriptRunner
 
-# Opening the connection includes starting a simulated robot (--simulate): Reachy Mini's daemon alone
-# takes seconds, and over 10 s on a busy 2-core machine running the tests in parallel.
+# Opening the connection includes starting a simulated robot (--simulate): a vendor's daemon alone takes
+# seconds, and over 10 s on a busy 2-core machine running the tests in parallel.
 START_TIMEOUT: Final = 60.0
 CLOSE_TIMEOUT: Final = 5.0
 LOOPBACK: Final = "127.0.0.1"
