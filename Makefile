@@ -49,15 +49,23 @@ lint: $(STAMP)
 # they start, so a serial run keeps one core only 45% busy. --dist loadfile keeps each file in one worker,
 # so a module's router and services start once. docs/testing.md has the rules a test must keep for this.
 WORKERS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 2) * 2 )))
-PYTEST := PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n $(WORKERS) --dist loadfile
+PYTEST := PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest
+# Tests marked serial hold the wall clock to milliseconds (the compare harness): they run after the
+# workers, one at a time, with the cores to themselves. pytest's exit 5 is "none selected".
+define run_tests
+	$(PYTEST) -n $(WORKERS) --dist loadfile -m "not serial $(1)" $(2); parallel=$$?; \
+	$(PYTEST) -m "serial $(1)" $(2); alone=$$?; [ $$alone = 5 ] && alone=0; \
+	exit $$(( parallel || alone ))
+endef
+
 test: lint
-	$(PYTEST)
+	$(call run_tests,,)
 
 # The quick tier: everything but the tests marked slow (the IPC 2020 sweeps, the compare harness, sar up,
 # the original's models plan by plan, the long fuzz runs, load sweeps), soak and browser (the console in
 # Chromium, its 1-minute load test); hypothesis's "fast" profile (tests/conftest.py): a quarter of the examples.
 test-fast: lint
-	$(PYTEST) -m "not slow and not soak and not browser" --hypothesis-profile=fast
+	$(call run_tests,and not slow and not soak and not browser,--hypothesis-profile=fast)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/ipc.py

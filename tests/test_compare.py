@@ -26,7 +26,9 @@ from shared.compare import MAX_START_DIFF, Comparison, SimulatedRobot, as_script
 from shared.messages import Action, ActionScript
 from shared.script_runner import Driver
 
-pytestmark = pytest.mark.slow  # runs the compare harness: two simulated robots per test
+# runs the compare harness: two simulated robots per test, their start times held to milliseconds, so
+# not beside other tests (serial: after make's parallel workers)
+pytestmark = [pytest.mark.slow, pytest.mark.serial]
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = tuple(r.name for r in simulated())  # every robot of the registry that runs simulated

@@ -447,6 +447,7 @@ def test_the_bridge_over_the_bus(daemon: Daemon) -> None:
 
 # ---- beside the other robots ------------------------------------------------------------------------
 @pytest.mark.slow  # the compare harness (make test-fast leaves it out, as it does tests/test_compare.py)
+@pytest.mark.serial  # its start-time bounds, in milliseconds, need the cores to themselves
 def test_sar_compare_runs_it_beside_the_others_and_reports_what_it_does_otherwise(tmp_path: Path) -> None:
     """`sar compare` takes every robot of the registry: Reachy Mini's daemon started for it, its substitutes
     reported as the action itself, its raw calls the daemon's REST calls."""

@@ -824,13 +824,14 @@ def test_a_plan_nested_thousands_deep_verifies_from_the_command_line(tmp_path: P
     domain, problem = towers / "domain.hddl", towers / "pfile_12.hddl"
     plan = tmp_path / "plan.txt"
     run = [sys.executable, "-m", "sar.cli"]
+    # timeouts guard against a hang only: a busy machine running the tests in parallel needs minutes
     planned = subprocess.run(
-        [*run, "plan", str(domain), str(problem)], capture_output=True, text=True, timeout=60
+        [*run, "plan", str(domain), str(problem)], capture_output=True, text=True, timeout=300
     )
     assert planned.returncode == 0, planned.stderr
     plan.write_text(planned.stdout)
     checked = subprocess.run(
-        [*run, "verify", str(domain), str(problem), str(plan)], capture_output=True, text=True, timeout=60
+        [*run, "verify", str(domain), str(problem), str(plan)], capture_output=True, text=True, timeout=300
     )
     assert checked.returncode == 0, checked.stderr[-2000:]
     assert "plan valid: 4095 actions" in checked.stdout
