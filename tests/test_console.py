@@ -121,6 +121,7 @@ class Stack:
         env = {k: v for k, v in os.environ.items() if not k.startswith("SAR_")}
         env["PYTHONPATH"] = str(ROOT)
         argv = [sys.executable, "-m", "sar.cli", "up", "--port", "0", "--no-trace", "--out", str(out)]
+        argv += ["--secure", str(out / "secure")]  # its own deployment, not .sar/ in the checkout
         argv += ["--namespace", f"t-console-{os.getpid()}", "--console", f"127.0.0.1:{self.port}"]
         self.process = subprocess.Popen(
             argv, cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True, start_new_session=True
