@@ -84,9 +84,9 @@ RESTARTED: Final = (
     "bridge restarted: the bridge stopped while this script was accepted or running; "
     "what it did on the robot is not known"
 )
-START_TIMEOUT: Final = (
-    30.0  # a simulated robot starts with it (the vendor's daemon: about 10 s, more on a busy computer)
-)
+# Opening the connection includes starting a simulated robot (--simulate): a vendor's daemon alone takes
+# seconds, and over 10 s on a busy 2-core machine running the tests in parallel.
+START_TIMEOUT: Final = 60.0
 CLOSE_TIMEOUT: Final = 5.0
 LOOPBACK: Final = "127.0.0.1"
 log = logs.get_logger("robot_bridge")
@@ -231,11 +231,13 @@ class RobotBridge:
     def start(self) -> None:
         """Start the loop thread (client, runner, HTTP), then the bus subscriptions and the queryable."""
         self._thread.start()
+        started = asyncio.run_coroutine_threadsafe(self._start(), self.loop)
         try:
-            asyncio.run_coroutine_threadsafe(self._start(), self.loop).result(START_TIMEOUT)
+            started.result(START_TIMEOUT)
         except FutureTimeout:
-            raise RuntimeError(
-                f"the {self.robot} bridge did not start within {START_TIMEOUT:g} s ({self.connection.address})"
+            started.cancel()
+            raise TimeoutError(
+                f"the {self.robot} connection ({self.connection.address}) did not open in {START_TIMEOUT:g} s"
             ) from None
         keys, robot = self.bus.keys, self.robot
         self._answer_unfinished()
