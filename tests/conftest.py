@@ -30,17 +30,19 @@ def need(path: Path) -> Path:
 
 @pytest.fixture(autouse=True, scope="session")
 def session_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """The start-up cache (shared/cache.py) of this run, not the user's: every process the tests start
+    """The start-up cache (shared/cache.py) and the id journals of this run, not the user's: every process the tests start
     inherits it, also those under `sar up`, which passes no SAR_* variable of ours on. Under
     pytest-xdist the workers share one (the cache is safe for processes starting together,
     tests/test_cache.py), so the models are compiled once per run, not once per worker."""
-    saved = {k: os.environ.get(k) for k in ("XDG_CACHE_HOME", "SAR_CACHE_DIR")}
+    saved = {k: os.environ.get(k) for k in ("XDG_CACHE_HOME", "SAR_CACHE_DIR", "SAR_STATE_DIR")}
     base = tmp_path_factory.getbasetemp()
     shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
     cache = shared / "xdg-cache"
     cache.mkdir(mode=0o700, exist_ok=True)
     os.environ["XDG_CACHE_HOME"] = str(cache)
     os.environ.pop("SAR_CACHE_DIR", None)
+    # The services' id journals (shared/delivery.py) of this run too, not left in the user's temporary folder.
+    os.environ["SAR_STATE_DIR"] = str(base / "state")
     yield
     for key, value in saved.items():
         if value is None:
