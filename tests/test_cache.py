@@ -277,12 +277,11 @@ def _id_keyed_tables(root: object) -> set[str]:
 
 
 def test_the_cache_knows_every_table_keyed_by_object_ids():
-    # ids do not survive a process: the cache re-keys or empties exactly these two. A new one here
+    # ids do not survive a process: the cache re-keys exactly this one. A new one here
     # needs the same treatment in services/planner/cache.py before a loaded planner can be trusted.
     planner = Planner(cache.load_domain(*B.MODELS))
     assert _id_keyed_tables(planner) == {
         "planner._programs[].gen._names",
-        "planner._programs[].hoister._action_demands",
     }
 
 

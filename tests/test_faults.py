@@ -28,7 +28,7 @@ from shared import security
 from shared.bus import Bus, Presence, Received, open_router
 from shared.delivery import IdJournal
 from shared.keys import ANY
-from shared.messages import Action, ActionScript, Cancel, Intent, Outcome, ScriptEvent, new_id, now
+from shared.messages import Action, ActionScript, Cancel, Event, Intent, Outcome, ScriptEvent, new_id, now
 from shared.testing import ServiceProcess, run_service, start_router, wait_subscribed, wait_until
 
 LEASE_MS = 2000
@@ -80,7 +80,11 @@ def test_a_script_whose_cancel_came_first_is_answered_cancelled_and_never_run(tm
             Bus("test", config) as bus,
         ):
             events: dict[str, list[ScriptEvent]] = defaultdict(list)
-            bus.subscribe(bus.keys.event("misty"), ScriptEvent, lambda e, _: events[e.script_id].append(e))
+            bus.subscribe(
+                bus.keys.event("misty"),
+                Event,
+                lambda e, _: isinstance(e, ScriptEvent) and events[e.script_id].append(e),
+            )
             wait_subscribed(bus)
             pause = (Action("Pause", (50,)),)
             older = ActionScript(
@@ -135,7 +139,9 @@ def test_through_the_secured_router_a_restarted_planner_gets_what_was_sent_while
             with lock:
                 outcomes[o.intent_id].append(o)
 
-        def on_event(e: ScriptEvent, _: Received) -> None:
+        def on_event(e: Event, _: Received) -> None:
+            if not isinstance(e, ScriptEvent):  # the key carries action events too
+                return
             with lock:
                 events[e.script_id].append(e.status)
 
@@ -155,7 +161,7 @@ def test_through_the_secured_router_a_restarted_planner_gets_what_was_sent_while
         ):
             console.watch(on_presence)
             console.subscribe(console.keys.outcome(), Outcome, on_outcome, replay=True)
-            console.subscribe(console.keys.event(ANY), ScriptEvent, on_event, replay=True)
+            console.subscribe(console.keys.event(ANY), Event, on_event, replay=True)
             first = planner()  # (no wait_subscribed: its probe key is outside what the policy allows)
             wait_addressed(console)
             first.process.kill()

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from services.planner.behaviour.models import MODELS, PROBLEMS
+from services.planner.behaviour.models import MODELS, PROBLEMS, SOCIAL
 from services.planner.errors import HddlError
 from services.planner.io.compose import compose
 from services.planner.io.parser import parse
@@ -128,8 +128,13 @@ def test_the_sources_include_the_projects_models() -> None:
 
 def test_a_mutated_problem_against_its_domain_validates_without_exceptions() -> None:
     domain = compose([parse(Path(m).read_text(), m.name) for m in MODELS])
+    # The default task's problems and the social library's: another task's name a domain of their own.
+    mine = {domain.name, parse(SOCIAL.read_text(), SOCIAL.name).name}
     problems = [(p.name, p.read_text()) for p in sorted(PROBLEMS.glob("*.hddl"))]
-    assert all(not validate(domain, parse(text, name)) for name, text in problems)  # valid unmutated
+    problems = [(name, text) for name, text in problems if parse(text, name).domain in mine]
+    assert problems and all(
+        not validate(domain, parse(text, name)) for name, text in problems
+    )  # valid unmutated
 
     @SHORT
     @given(text=mutated_models(problems))

@@ -16,8 +16,8 @@ move, never reads what older code wrote.
 A compiled planner is its object graph pickled, with three things made explicit because pickling alone
 would get them wrong: a generated function is kept as its bytecode and rebuilt over the new program's
 namespace; an object that is a module-level name of the planner or of ``shared`` (a sentinel,
-``TRUE``) is kept as that name, so identity checks still hold; and the two tables keyed by ``id()`` of objects (the code
-generator's names for runtime values, the hoister's memo of action demands) are re-keyed or emptied,
+``TRUE``) is kept as that name, so identity checks still hold; and the one table keyed by ``id()`` of objects (the code
+generator's names for runtime values) is re-keyed,
 since ids do not survive a process. tests/test_cache.py fails if a new ``id()``-keyed table appears,
 and checks that behaviours (a sample over every intent and state) and enumerations come out the same
 from a loaded planner as from a fresh one. Anything that
@@ -162,8 +162,6 @@ def _load_planner(payload: bytes) -> Planner:
     table = _names(planner)
     table.clear()
     table.update({tuple(id(ns[name]) if x == _ID else x for x in k): name for k, name in names})
-    for program in planner._programs.values():
-        program.hoister._action_demands.clear()  # a memo by id() of the domain's subtasks
     return planner
 
 

@@ -25,6 +25,9 @@ GONE_GRACE: Final = 0.5
 """Seconds an instance whose token went stays counted, in case it comes straight back: when the
 planner's own session is cut off and joins again, every token goes and returns within milliseconds, and
 the intents recovered meanwhile must not find no robot alive."""
+CONFIRM_WITHIN: Final = 3.0
+"""Seconds a bridge found by the first query has for the watch to report its token; one that never
+shows up (it went between the query and the watch) is forgotten then."""
 log = logs.get_logger("planner.robots")
 
 Instance = tuple[str, str]  # (service, instance)
@@ -39,6 +42,7 @@ class LiveRobots:
         self._present: set[Instance] = set()
         self._served: dict[str, tuple[Instance, Capabilities]] = {}
         self._names: tuple[str, ...] = ()
+        self._unconfirmed: set[Instance] = set()  # found by the first query, not yet by the watch
         self._wanted = threading.Event()
         self._closed = False
         self._worker = threading.Thread(target=self._refresh_when_wanted, name="live robots", daemon=True)
@@ -55,8 +59,21 @@ class LiveRobots:
         return served[1] if served else None
 
     def start(self) -> None:
+        """Watch arrivals and departures, after one query answered now: intents replayed to a planner
+        that restarts arrive at once, before any arrival is reported, and must find the robots there."""
+        self._refresh(settling=True)
         self._worker.start()
         self.bus.watch(self._on_presence)
+        timer = threading.Timer(CONFIRM_WITHIN, self._drop_unconfirmed)
+        timer.daemon = True
+        timer.start()
+
+    def _drop_unconfirmed(self) -> None:
+        with self._lock:
+            missing, self._unconfirmed = self._unconfirmed, set()
+            self._present -= missing
+        for instance in missing:
+            self._gone(instance)
 
     def close(self) -> None:
         self._closed = True
@@ -65,6 +82,7 @@ class LiveRobots:
     def _on_presence(self, presence: Presence) -> None:
         instance = (presence.service, presence.instance)
         with self._lock:
+            self._unconfirmed.discard(instance)
             if presence.alive:
                 self._present.add(instance)
             else:
@@ -95,23 +113,32 @@ class LiveRobots:
             if self._closed:
                 return
             self._wanted.clear()
-            try:
-                replies = self.bus.query(
-                    self.bus.keys.capabilities(ANY), None, Capabilities, timeout=QUERY_TIMEOUT
-                )
-            except BusError as err:
-                log.warning("cannot ask for robots' capabilities", problem=str(err))
-                continue
-            found = [r for r in replies if isinstance(r, Capabilities)]
-            with self._lock:
-                before = self._names
-                for caps in found:
-                    by = (caps.origin.service, caps.origin.instance)
-                    if by in self._present:  # an answer from one that has gone since is not kept
-                        self._served[caps.robot] = (by, caps)
-                self._publish()
-            if self._names != before:
-                log.info("robots alive", robots=list(self._names))
+            self._refresh()
+
+    def _refresh(self, settling: bool = False) -> None:
+        """Ask every bridge what it serves. While ``settling`` (before the watch reports anyone), an
+        answer counts as presence: a bridge answers only while it runs, and its token's departure, which
+        the watch reports later, takes its robots away as for any other."""
+        try:
+            replies = self.bus.query(
+                self.bus.keys.capabilities(ANY), None, Capabilities, timeout=QUERY_TIMEOUT
+            )
+        except BusError as err:
+            log.warning("cannot ask for robots' capabilities", problem=str(err))
+            return
+        found = [r for r in replies if isinstance(r, Capabilities)]
+        with self._lock:
+            before = self._names
+            for caps in found:
+                by = (caps.origin.service, caps.origin.instance)
+                if settling:
+                    self._present.add(by)
+                    self._unconfirmed.add(by)
+                if by in self._present:  # an answer from one that has gone since is not kept
+                    self._served[caps.robot] = (by, caps)
+            self._publish()
+        if self._names != before:
+            log.info("robots alive", robots=list(self._names))
 
     def _publish(self) -> None:
         self._names = tuple(sorted(self._served))
