@@ -64,8 +64,11 @@ test: lint
 # The quick tier: everything but the tests marked slow (the IPC 2020 sweeps, the compare harness, sar up,
 # the original's models plan by plan, the long fuzz runs, load sweeps), soak and browser (the console in
 # Chromium, its 1-minute load test); hypothesis's "fast" profile (tests/conftest.py): a quarter of the examples.
+# The serial tests are the compare harness's, which this tier leaves out: one pytest run, no second
+# collection.
 test-fast: lint
-	$(call run_tests,and not slow and not soak and not browser,--hypothesis-profile=fast)
+	$(PYTEST) -n $(WORKERS) --dist loadfile -m "not serial and not slow and not soak and not browser" \
+		--hypothesis-profile=fast
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/ipc.py

@@ -72,6 +72,7 @@ LIMITS: Final = Limits(
 )
 MOVE_EVENTS: Final = "/api/move/ws/updates"
 EARLY_KEPT: Final = 64  # events of moves whose uuid is not known yet (a reply still on its way)
+UPLOAD_TIMEOUT: Final = 30.0  # seconds for a sound upload's answer (see upload_sound)
 
 
 class ReachyError(RobotCallError):
@@ -198,7 +199,9 @@ class ReachyClient(RobotHttpClient):
         """Store ``data`` as the daemon's sound file ``name`` (a ``.wav``; replaced if it exists)."""
         form = aiohttp.FormData()
         form.add_field("file", data, filename=name, content_type="audio/wav")
-        await self.call("POST", "/api/media/sounds/upload", form=form)
+        # The daemon decodes the whole file (GStreamer) before it answers: seconds for a long phrase on a
+        # busy computer, so the answer gets longer than a move's.
+        await self.call("POST", "/api/media/sounds/upload", form=form, read_timeout=UPLOAD_TIMEOUT)
 
     async def play_sound(self, name: str) -> None:
         await self.call("POST", "/api/media/play_sound", {"file": name})
@@ -236,10 +239,16 @@ class ReachyClient(RobotHttpClient):
         *,
         params: Mapping[str, str] | None = None,
         form: aiohttp.FormData | None = None,
+        read_timeout: float | None = None,
     ) -> Any:
         """``method path`` with a JSON ``body`` (or a multipart ``form``); the decoded reply, or
-        :class:`ReachyError` (see the module docstring)."""
+        :class:`ReachyError` (see the module docstring). ``read_timeout``: seconds to wait for the answer,
+        when a call's own work takes longer than :attr:`timeout`."""
         kwargs: dict[str, Any] = {"params": params}
+        if read_timeout is not None:
+            kwargs["timeout"] = aiohttp.ClientTimeout(
+                total=None, connect=self.timeout, sock_connect=self.timeout, sock_read=read_timeout
+            )
         if form is not None:
             kwargs["data"] = form
         elif body is not None or method == "POST":
