@@ -130,6 +130,11 @@ class IdJournal:
         ``overloaded``: answered, but not taken, so it may come again in this process)."""
         self._write(word, id_, "")
 
+    def last_word(self, id_: str) -> str | None:
+        """What the earlier processes last wrote about ``id_`` (``taken``, ``answered``, ``final`` ...)."""
+        found = self._last.get(id_)
+        return None if found is None else found[0]
+
     def unfinished(self, since: float) -> Iterator[tuple[str, str]]:
         """(id, detail) of each id an earlier process took at or after ``since`` (epoch seconds) and never
         marked: what it was doing when it went."""

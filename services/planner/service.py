@@ -82,6 +82,10 @@ from shared.messages import (
 
 SERVICE = "planner"
 DUPLICATE = "duplicate: an intent with this id was answered already; it is not planned again"
+CUT_OFF = (
+    "planner restarted while planning this intent: its scripts may or may not have been sent, "
+    "so it is not planned again"
+)
 log = logs.get_logger("planner.service")
 
 
@@ -346,16 +350,20 @@ class PlannerService:
 
     def _serve_intent(self, intent: Intent, received: Received) -> None:
         started = time.time_ns()
-        if intent.id in self._answered.earlier:  # answered before this planner started: replayed to it
-            log.info("intent answered before a restart: not planned again", intent=intent.intent)
-            return
-        if self._answered.take(intent.id):
+        if intent.id in self._answered.earlier:  # taken before this planner started: replayed to it
+            if self._answered.last_word(intent.id) != "taken" or not self._answered.take(intent.id):
+                log.info("intent answered before a restart: not planned again", intent=intent.intent)
+                return
+            # The planner before took it and was killed before its outcome went: say so, once.
+            outcome, scripts = self._rejected(intent, CUT_OFF), []
+        elif self._answered.take(intent.id):
             outcome, scripts = self._decided(intent)
         else:  # a second copy (a sender's retry, a replay): its first is answered, it is not planned again
             outcome, scripts = self._rejected(intent, DUPLICATE), []
         for script in scripts:  # the scripts first: robots start while the outcome is on its way
             self.bus.publish(self.bus.keys.script(script.robot), script)
         self.bus.publish(self.bus.keys.outcome(), outcome)
+        self._answered.mark("answered", intent.id)
         done = time.time_ns()
         log.info(
             "intent " + outcome.status,
