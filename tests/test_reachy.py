@@ -99,11 +99,22 @@ def assert_landed(reported: Pose, commanded: Pose) -> None:
     assert not off, f"reported vs commanded (deg): {off}"
 
 
-async def settled(client: ReachyClient, within: float = 2.0) -> Pose:
+async def settled(client: ReachyClient, within: float = 2.0, target: Pose | None = None) -> Pose:
     """The pose the daemon reports once it stops changing (a control period or two, longer when the
-    machine is loaded), at most ``within`` s after the move."""
+    machine is loaded), at most ``within`` s after the move. With ``target``: once it is there, at most
+    10 s (a starved daemon's control loop can stand still between two reads in the middle of a move)."""
     await asyncio.sleep(SETTLE)
-    last, deadline = await client.state(), time.monotonic() + within
+    last, deadline = await client.state(), time.monotonic() + (within if target is None else 10.0)
+    while target is not None and time.monotonic() < deadline:
+        if all(
+            abs((a - b + 180) % 360 - 180) <= LANDED_DEG
+            for a, b in zip(_axes(last), _axes(target), strict=True)
+        ):
+            return last
+        await asyncio.sleep(SETTLE / 2)
+        last = await client.state()
+    if target is not None:
+        return last
     while time.monotonic() < deadline:
         await asyncio.sleep(SETTLE / 2)
         now = await client.state()
@@ -240,7 +251,8 @@ def test_each_action_lands_where_it_was_commanded(daemon: Daemon) -> None:
             for action in every_action():
                 done = await getattr(driver, DRIVEN[action.name].method)(*action.args)
                 await asyncio.wait_for(done, 5)
-                assert_landed(await settled(driver.client), driver.client.clamp(driver.pose))
+                target = driver.client.clamp(driver.pose)
+                assert_landed(await settled(driver.client, target=target), target)
 
     asyncio.run(main())
 
@@ -265,7 +277,7 @@ def test_a_target_out_of_range_is_clamped_and_the_clamped_target_is_reached(daem
                 assert await client.set_target(wild)  # as the driver ends each move (driver._arrive)
                 assert sum(client.limits.clamped.values()) > before
                 assert move.sent == client.clamp(wild) != wild
-                assert_landed(await settled(client), move.sent)
+                assert_landed(await settled(client, target=move.sent), move.sent)
 
     asyncio.run(main())
 
@@ -378,7 +390,10 @@ def test_a_higher_priority_script_preempts_the_running_one(daemon: Daemon) -> No
             run.runner.submit(high)
             assert await run.until(low.id) == "preempted"
             assert await run.until(high.id) == "finished"
-            assert_landed(await settled(run.runner.driver.client), replace(Pose(), pitch=20))  # type: ignore[attr-defined]
+            assert_landed(
+                await settled(run.runner.driver.client, target=replace(Pose(), pitch=20)),
+                replace(Pose(), pitch=20),
+            )  # type: ignore[attr-defined]
 
     asyncio.run(main())
 
