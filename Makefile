@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: up test test-fast lint bench clean
+.PHONY: up test test-fast fuzz lint bench clean
 
 # The Debian packages the install and the tests need, one line per reason. `system-deps` installs the missing
 # ones (as root; it checks with dpkg first, so it costs nothing once they are there).
@@ -58,8 +58,10 @@ define run_tests
 	exit $$(( parallel || alone ))
 endef
 
+# The long fuzz runs (marked fuzz) are left to `make fuzz`: minutes of CPU that would double
+# make test's time on a 2-core machine, for inputs the short runs in make test already sample.
 test: lint
-	$(call run_tests,,)
+	$(call run_tests,and not fuzz,)
 
 # The quick tier: everything but the tests marked slow (the IPC 2020 sweeps, the compare harness, sar up,
 # the original's models plan by plan, the long fuzz runs, load sweeps), soak and browser (the console in
@@ -67,8 +69,12 @@ test: lint
 # The serial tests are the compare harness's, which this tier leaves out: one pytest run, no second
 # collection.
 test-fast: lint
-	$(PYTEST) -n $(WORKERS) --dist loadfile -m "not serial and not slow and not soak and not browser" \
+	$(PYTEST) -n $(WORKERS) --dist loadfile -m "not serial and not slow and not soak and not browser and not fuzz" \
 		--hypothesis-profile=fast
+
+# The long fuzz runs: 5,000 examples per test (tests/fuzzing.py), shrinking what fails.
+fuzz: $(STAMP)
+	$(PYTEST) -n $(WORKERS) -m fuzz
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/ipc.py

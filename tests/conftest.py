@@ -13,8 +13,11 @@ from hypothesis import settings
 # `make test` runs hypothesis's defaults ("full"); `make test-fast` passes --hypothesis-profile=fast, a
 # quarter of the examples (tests/fuzzing.py's SHORT runs scale with it). Both are derandomized where
 # tests/fuzzing.py says so; neither changes what a test asserts.
-settings.register_profile("full", settings())
-settings.register_profile("fast", max_examples=25)
+# No deadline in either: an example's time is a benchmark's business, and on a busy 2-core machine a
+# first example that waits for the CPU (448 ms for a 0.1 ms round trip, seen) is no defect.
+settings.register_profile("full", deadline=None)
+settings.register_profile("fast", max_examples=25, deadline=None)
+settings.load_profile("full")  # --hypothesis-profile=fast overrides this
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 IPC2020 = SHARED / "benchmarks" / "ipc2020"

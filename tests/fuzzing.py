@@ -3,7 +3,7 @@ memory.
 
 The short runs (:data:`SHORT_EXAMPLES`: twice the hypothesis profile's examples, so 200 in ``make test``
 and 50 in ``make test-fast``, tests/conftest.py) are derandomized (a fixed seed) with no example
-database, so a run in CI tries the same inputs as a run here; the long runs are marked ``slow``. Each
+database, so a run in CI tries the same inputs as a run here; the long runs are marked ``fuzz`` and left to ``make fuzz``. Each
 example runs under :func:`bounded` (warm any lazy start-up, such as the parser's tables, before:
 tracemalloc slows it): over :data:`EXAMPLE_SECONDS` of wall time it fails as a hang (SIGALRM, so it
 stops even an input that never returns), and the memory it allocates (tracemalloc's peak) must stay

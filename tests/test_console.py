@@ -6,8 +6,9 @@ chromium``) through Playwright, never a downloaded browser. Then the console's r
 The tests of the stack run in order on one stack and one page: send an intent from the page and see its
 script and both robots' events (NAO's substitution shown), cancel one robot, preview without executing,
 a keyboard shortcut, the timelines, the model view, a recording of this very stack opened, scrubbed and
-exported. Every screenshot is checked not blank (the variance of its pixels, measured in the page), and
-the first is saved as docs/console.png for the README.
+exported. Every screenshot is checked not blank (the variance of its pixels, measured in the page); the
+first replaces docs/console.png (the README's picture) only when SAR_UPDATE_SCREENSHOT=1 is set, so a test
+run leaves the checkout as it found it.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -35,6 +37,11 @@ pytestmark = pytest.mark.browser
 playwright_api = pytest.importorskip("playwright.sync_api", reason="pip install -e '.[test]'")
 
 ROOT = Path(__file__).resolve().parents[1]
+SCREENSHOT = (
+    ROOT / "docs" / "console.png"
+    if os.environ.get("SAR_UPDATE_SCREENSHOT") == "1"
+    else Path(tempfile.gettempdir()) / f"sar-console-{os.getpid()}.png"
+)
 CHROMIUM = Path("/usr/bin/chromium")
 ARGS = [
     "--headless",
@@ -238,7 +245,7 @@ def test_an_intent_sent_from_the_page_shows_its_script_and_both_robots_events(
     page.wait_for_selector("#state-now th", timeout=15_000)
     shown = page.eval_on_selector_all("#state-now th", "ths => ths.map(t => t.textContent)")
     assert shown and set(shown) <= {d.name for d in load_ontology().descriptors}
-    not_blank(page, ROOT / "docs" / "console.png")
+    not_blank(page, SCREENSHOT)
 
 
 def test_one_click_cancels_one_robot_and_the_other_carries_on(page: object) -> None:

@@ -169,9 +169,10 @@ def test_the_planner_answers_a_huge_intent_briefly(config: BusConfig) -> None:
         raw = zenoh.open(config.to_zenoh())
         try:
             huge = intent_with(conditions={"level": "v" * 5_000_000})
-            raw.put(bus.keys.intent(), huge, congestion_control=zenoh.CongestionControl.BLOCK)
-            raw.put(bus.keys.intent(), BIG_VALUE)
-            raw.put(bus.keys.intent(), intent_with(type="I" * 200_000))
+            # BLOCK for each: under load the default policy (drop) may drop a large sample before the
+            # planner sees it, and the test is about the planner's answer, not the transport.
+            for payload in (huge, BIG_VALUE, intent_with(type="I" * 200_000)):
+                raw.put(bus.keys.intent(), payload, congestion_control=zenoh.CongestionControl.BLOCK)
             assert wait_until(lambda: len(errors) + len(outcomes) >= 3), planner.output()
         finally:
             raw.close()

@@ -1,7 +1,7 @@
 """The models travel with the package: a built wheel, installed without the checkout, plans behaviours.
 
 The wheel is built from a copy of the checkout (so no build files land in it) by pip with the project's
-own build backend, unpacked as pip installs it, and imported with neither the checkout nor the editable
+own build backend (installed by the test extra, so the build needs no package index), unpacked as pip installs it, and imported with neither the checkout nor the editable
 install on the path.
 """
 
@@ -28,7 +28,8 @@ def test_an_installed_wheel_finds_the_models(tmp_path: Path) -> None:
         else:
             shutil.copy(ROOT / name, source / name)
     built = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path / "dist"), str(source)],
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation"]
+        + ["-w", str(tmp_path / "dist"), str(source)],
         capture_output=True,
         text=True,
         timeout=300,
