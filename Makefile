@@ -60,8 +60,9 @@ endef
 
 # The long fuzz runs (marked fuzz) are left to `make fuzz`: minutes of CPU that would double
 # make test's time on a 2-core machine, for inputs the short runs in make test already sample.
+# --durations: the slowest tests are named at the end, so a run that grows says where.
 test: lint
-	$(call run_tests,and not fuzz,)
+	$(call run_tests,and not fuzz,--durations=15)
 
 # The quick tier: everything but the tests marked slow (the IPC 2020 sweeps, the compare harness, sar up,
 # the original's models plan by plan, the long fuzz runs, load sweeps), soak and browser (the console in
