@@ -58,11 +58,9 @@ define run_tests
 	exit $$(( parallel || alone ))
 endef
 
-# The long fuzz runs (marked fuzz) are left to `make fuzz`: minutes of CPU that would double
-# make test's time on a 2-core machine, for inputs the short runs in make test already sample.
 # --durations: the slowest tests are named at the end, so a run that grows says where.
 test: lint
-	$(call run_tests,and not fuzz,--durations=15)
+	$(call run_tests,,--durations=15)
 
 # The quick tier: everything but the tests marked slow (the IPC 2020 sweeps, the compare harness, sar up,
 # the original's models plan by plan, the long fuzz runs, load sweeps), soak and browser (the console in
@@ -70,12 +68,12 @@ test: lint
 # The serial tests are the compare harness's, which this tier leaves out: one pytest run, no second
 # collection.
 test-fast: lint
-	$(PYTEST) -n $(WORKERS) --dist loadfile -m "not serial and not slow and not soak and not browser and not fuzz" \
+	$(PYTEST) -n $(WORKERS) --dist loadfile -m "not serial and not slow and not soak and not browser" \
 		--hypothesis-profile=fast
 
-# The long fuzz runs: 5,000 examples per test (tests/fuzzing.py), shrinking what fails.
+# The long fuzz runs with five times make test's examples: 5,000 per test (tests/fuzzing.py).
 fuzz: $(STAMP)
-	$(PYTEST) -n $(WORKERS) -m fuzz
+	SAR_FUZZ_EXAMPLES=5000 $(PYTEST) -n $(WORKERS) -m fuzz
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/ipc.py

@@ -113,6 +113,7 @@ def test_mutated_models_parse_or_fail_with_diagnostics(text: str) -> None:
     check(text)
 
 
+@pytest.mark.slow
 @pytest.mark.fuzz
 @LONG
 @given(text=mutated_models() | soups)

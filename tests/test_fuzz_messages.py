@@ -158,6 +158,7 @@ def test_mutated_paper_scripts_are_read_or_refused_briefly(data: bytes) -> None:
     check_paper(data)
 
 
+@pytest.mark.slow
 @pytest.mark.fuzz
 @LONG
 @given(data=inputs, kind=st.sampled_from(KINDS))
