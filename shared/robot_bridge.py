@@ -47,6 +47,7 @@ import asyncio
 import contextvars
 import gc
 import os
+import sys
 import threading
 from collections.abc import Callable
 from concurrent.futures import TimeoutError as FutureTimeout
@@ -57,7 +58,8 @@ import msgspec
 from aiohttp import web
 
 from shared import http_guard, logs
-from shared.bus import Bus, Received
+from shared.bus import Bus, BusError, Received
+from shared.config import BusConfig
 from shared.delivery import FINAL_SCRIPT_EVENTS, IdJournal, RecentIds, journal_path
 from shared.input_limits import MAX_PAYLOAD_BYTES
 from shared.keys import check_name
@@ -91,6 +93,7 @@ CLOSE_TIMEOUT: Final = 5.0
 LOOPBACK: Final = "127.0.0.1"
 log = logs.get_logger("robot_bridge")
 T = TypeVar("T")
+Opts = TypeVar("Opts")  # a bridge's options
 
 HttpAddress = tuple[str, int]
 """Where the HTTP endpoint listens: host and port (0: a free one, see :attr:`RobotBridge.http_url`)."""
@@ -484,3 +487,23 @@ class RobotBridge:
 
     async def _http_capabilities(self, _: web.Request) -> web.Response:
         return web.Response(body=encode(self.capabilities()), content_type="application/json")
+
+
+def run_bridge(service: str, options: Callable[[], Opts], bridge: Callable[[Bus, Opts], RobotBridge]) -> int:
+    """What a bridge's ``python -m`` does with its parsed options: build them (``options()``; a bad one,
+    or a bad ``SAR_*`` variable, is exit 2 naming it), then serve ``bridge(bus, options)`` on the bus of
+    the ``SAR_*`` variables until SIGINT or SIGTERM (exit 1 when the bus or the HTTP port fails)."""
+    try:
+        config = BusConfig.from_env()
+        opts = options()
+    except (ValueError, OSError) as err:  # ConfigError, KeyExprError, LimitError; a file not read
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    logs.configure(service, config.instance, config.log_level)
+    try:
+        with Bus(service, config) as bus:
+            bridge(bus, opts).run()
+    except (BusError, OSError) as err:  # OSError: the HTTP port is taken
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    return 0

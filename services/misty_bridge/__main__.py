@@ -21,12 +21,8 @@ from services.misty_bridge.client import MISTY_LIMITS, Retry
 from services.misty_bridge.mapping import Timing
 from services.misty_bridge.robot import ROBOT
 from services.misty_bridge.service import SERVICE, MistyBridge, Options
-from shared import logs
-from shared.bus import Bus, BusError
-from shared.config import BusConfig, ConfigError
-from shared.keys import KeyExprError
-from shared.robot_bridge import add_bridge_options, bridge_options
-from shared.robot_limits import LimitError, Limits
+from shared.robot_bridge import add_bridge_options, bridge_options, run_bridge
+from shared.robot_limits import Limits
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -74,20 +70,7 @@ def load_limits(path: Path) -> Limits:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    try:
-        config = BusConfig.from_env()
-        opts = options(args)
-    except (ConfigError, KeyExprError, LimitError, ValueError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    logs.configure(SERVICE, config.instance, config.log_level)
-    try:
-        with Bus(SERVICE, config) as bus:
-            MistyBridge(bus, opts).run()
-    except (BusError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    return 0
+    return run_bridge(SERVICE, lambda: options(args), MistyBridge)
 
 
 if __name__ == "__main__":

@@ -16,11 +16,7 @@ import sys
 
 from services.nao_bridge.robot import ROBOT
 from services.nao_bridge.service import SERVICE, NaoBridge, Options
-from shared import logs
-from shared.bus import Bus, BusError
-from shared.config import BusConfig, ConfigError
-from shared.keys import KeyExprError
-from shared.robot_bridge import add_bridge_options, bridge_options
+from shared.robot_bridge import add_bridge_options, bridge_options, run_bridge
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -34,20 +30,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    try:
-        config = BusConfig.from_env()
-        opts = Options(bridge=bridge_options(args), posture=args.posture)
-    except (ConfigError, KeyExprError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    logs.configure(SERVICE, config.instance, config.log_level)
-    try:
-        with Bus(SERVICE, config) as bus:
-            NaoBridge(bus, opts).run()
-    except (BusError, OSError) as err:  # OSError: the HTTP port is taken
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    return 0
+    return run_bridge(SERVICE, lambda: Options(bridge=bridge_options(args), posture=args.posture), NaoBridge)
 
 
 if __name__ == "__main__":

@@ -11,11 +11,9 @@ import argparse
 import sys
 
 from services.simrobot.driver import StandInDriver
-from shared import logs
-from shared.bus import Bus, BusError
-from shared.config import BusConfig, ConfigError
-from shared.keys import KeyExprError, check_name
-from shared.robot_bridge import RobotBridge, http_address
+from shared.bus import Bus
+from shared.keys import check_name
+from shared.robot_bridge import HttpAddress, RobotBridge, http_address, run_bridge
 from shared.script_runner import Driver
 
 SERVICE = "simrobot"
@@ -40,21 +38,15 @@ def main(argv: list[str] | None = None) -> int:
         "--http", default="off", help="HOST:PORT of the script endpoint, or off (%(default)s)"
     )
     args = parser.parse_args(argv)
-    try:
-        config = BusConfig.from_env()
-        robot = check_name(args.robot, "robot")
-        http = http_address(args.http)
-    except (ConfigError, KeyExprError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    logs.configure(SERVICE, config.instance, config.log_level)
-    try:
-        with Bus(SERVICE, config) as bus:
-            RobotBridge(bus, SERVICE, robot, StandIn(), http=http).run()
-    except (BusError, OSError) as err:  # OSError: the HTTP port is taken
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    return 0
+
+    def options() -> tuple[str, HttpAddress | None]:
+        return check_name(args.robot, "robot"), http_address(args.http)
+
+    def bridge(bus: Bus, opts: tuple[str, HttpAddress | None]) -> RobotBridge:
+        robot, http = opts
+        return RobotBridge(bus, SERVICE, robot, StandIn(), http=http)
+
+    return run_bridge(SERVICE, options, bridge)
 
 
 if __name__ == "__main__":
