@@ -647,6 +647,27 @@ class Bus:
             self.announce()
             return stop.wait()
 
+    def serve_ticking(self, period: float, tick: Callable[[], None], name: str) -> signal.Signals:
+        """:meth:`serve`, while a thread named ``name`` calls ``tick()`` every ``period`` seconds: a
+        service's timed work (the decider's idle checks, the reactive layer's timed rules). An exception
+        in one tick is logged and the next tick runs: one bad tick must not end the timed work for good."""
+        stopped = threading.Event()
+
+        def loop() -> None:
+            while not stopped.wait(period):
+                try:
+                    tick()
+                except Exception:
+                    log.exception("tick failed", thread=name)
+
+        ticker = threading.Thread(target=loop, name=name, daemon=True)
+        ticker.start()
+        try:
+            return self.serve()
+        finally:
+            stopped.set()
+            ticker.join(2.0)
+
     def announce(self) -> None:
         """Declare this service instance alive (``alive/<service>/<instance>``) until the bus closes, and
         answer ``info/<service>/<instance>`` with its versions and clock (a token carries no data)."""

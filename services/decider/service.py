@@ -30,17 +30,10 @@ class Decider:
         self.bus, self.cueing, self.tick_s = bus, cueing, tick_s
         self.robots = tuple(check_name(robot, "robot") for robot in robots)
         self._lock = threading.Lock()  # the core is not thread-safe: updates and ticks come on two threads
-        self._stop = threading.Event()
 
     def run(self) -> None:
         self.bus.subscribe(self.bus.keys.state(ANY), StateUpdate, self.on_state)
-        ticker = threading.Thread(target=self._tick_loop, name="decider-tick", daemon=True)
-        ticker.start()
-        try:
-            self.bus.serve()
-        finally:
-            self._stop.set()
-            ticker.join(2.0)
+        self.bus.serve_ticking(self.tick_s, self._tick, "decider-tick")
 
     def on_state(self, update: StateUpdate, received: Received) -> None:
         keyed = self.bus.keys.parse(received.key).source
@@ -54,15 +47,11 @@ class Decider:
             if decision is not None:
                 self._publish(decision)
 
-    def _tick_loop(self) -> None:
-        while not self._stop.wait(self.tick_s):
-            try:
-                with self._lock:
-                    decision = self.cueing.tick(time.monotonic())
-                    if decision is not None:
-                        self._publish(decision)
-            except Exception:  # one bad tick must not end idle detection for good
-                log.exception("idle check failed")
+    def _tick(self) -> None:
+        with self._lock:
+            decision = self.cueing.tick(time.monotonic())
+            if decision is not None:
+                self._publish(decision)
 
     def _publish(self, decision: Decision) -> None:
         intent = Intent(

@@ -32,18 +32,11 @@ class Reactive:
         self.robots = tuple(check_name(robot, "robot") for robot in robots)
         self._keys = {robot: bus.keys.reactive(robot) for robot in self.robots}
         self._lock = threading.Lock()  # the core is not thread-safe: percepts and ticks come on two threads
-        self._stop = threading.Event()
         self.sent = 0
 
     def run(self) -> None:
         self.bus.subscribe(self.bus.keys.percept(ANY), Percept, self.on_percept)
-        ticker = threading.Thread(target=self._tick_loop, name="reactive-tick", daemon=True)
-        ticker.start()
-        try:
-            self.bus.serve()
-        finally:
-            self._stop.set()
-            ticker.join(2.0)
+        self.bus.serve_ticking(self.reactions.rules.tick_s, self._tick, "reactive-tick")
 
     def on_percept(self, percept: Percept, received: Received) -> None:
         keyed = self.bus.keys.parse(received.key).source
@@ -57,16 +50,11 @@ class Reactive:
         for reaction in reactions:
             self._send(reaction, trigger=percept.id)
 
-    def _tick_loop(self) -> None:
-        period = self.reactions.rules.tick_s
-        while not self._stop.wait(period):
-            try:
-                with self._lock:
-                    reactions = self.reactions.tick(time.monotonic())
-                for reaction in reactions:
-                    self._send(reaction)
-            except Exception:  # one bad tick must not end the timed rules for good
-                log.exception("reactive tick failed")
+    def _tick(self) -> None:
+        with self._lock:
+            reactions = self.reactions.tick(time.monotonic())
+        for reaction in reactions:
+            self._send(reaction)
 
     def _send(self, reaction: Reaction, trigger: str = "") -> None:
         rule = reaction.rule
