@@ -33,7 +33,7 @@ import tempfile
 import threading
 import time
 from contextlib import AsyncExitStack
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -58,9 +58,9 @@ from shared.messages import (  # noqa: E402
     ReactiveEvent,
     ScriptEvent,
 )
-from shared.reactive_arbiter import Arbiter  # noqa: E402
+from shared.reactive_arbiter import Arbiter, ScriptHolds  # noqa: E402
 from shared.robots import RobotEntry  # noqa: E402
-from shared.script_runner import ScriptRunner  # noqa: E402
+from shared.script_runner import ScriptRunner, driven  # noqa: E402
 from shared.testing import RouterProcess, run_service, start_router, wait_subscribed, wait_until  # noqa: E402
 
 RESULTS = Path(__file__).with_name("results") / "reactive.md"
@@ -205,20 +205,30 @@ def session_scripts(count: int, seed: int) -> list[ActionScript]:
 
 
 async def run_session(
-    entry: RobotEntry, scripts: list[ActionScript], scale: float, reactive: bool, seed: int
+    entry: RobotEntry, scripts: list[ActionScript], scale: float, holds: ScriptHolds | None, seed: int
 ) -> dict[str, Any]:
     """Two robots of one kind side by side on one loop, given each script at the same moment, one after
-    another (each once both have ended, and a gap); the second has the reactive layer beside its runner
-    when ``reactive`` (else the pair shows what two runs alone differ by)."""
+    another (each once both have ended, and a gap); the second has the reactive layer beside its runner,
+    its arbiter with the policy ``holds``, unless that is None (then the pair shows what two runs alone
+    differ by)."""
     loop = asyncio.get_running_loop()
     logs: tuple[list[tuple[float, Any]], list[tuple[float, Any]]] = ([], [])
+    flight = InFlight()
     async with AsyncExitStack() as stack:
         runners, arbiter = [], None
         for k, log in enumerate(logs):
             driver = await registry.simulated(entry).open(stack, scale, None, lambda _: None)
             emit = (lambda into: lambda e: into.append((loop.time(), e)))(log)
-            if k == 1 and reactive:
-                arbiter = Arbiter(driver, robot=entry.name, origin=ORIGIN, emit=emit)
+            if k == 1 and holds is not None:
+                arbiter = Arbiter(
+                    Tracked(driver, flight, reactive=True),
+                    robot=entry.name,
+                    origin=ORIGIN,
+                    emit=emit,
+                    script_holds=holds,
+                )
+            if k == 1:
+                driver = Tracked(driver, flight, reactive=False)  # type: ignore[assignment]
             runners.append(ScriptRunner(driver, robot=entry.name, origin=ORIGIN, emit=emit, parts=arbiter))
         workers = [asyncio.create_task(r.run()) for r in runners]
         feeder = asyncio.create_task(feed_reactions(arbiter, entry.name, seed)) if arbiter else None
@@ -238,7 +248,49 @@ async def run_session(
         for runner in runners:
             await runner.close()
         await asyncio.gather(*workers)
-    return {"alone": logs[0], "beside": logs[1], "counts": arbiter.counts if arbiter else None}
+    return {
+        "alone": logs[0],
+        "beside": logs[1],
+        "counts": arbiter.counts if arbiter else None,
+        "flight": flight,
+    }
+
+
+@dataclass
+class InFlight:
+    """On the robot with reactions: how many reactive commands are on their way (sent, not yet taken),
+    and how many of the script's commands went out while one was."""
+
+    reactive: int = 0
+    script_sent: int = 0
+    script_behind_reaction: int = 0
+
+
+class Tracked:
+    """A driver as the arbiter (``reactive``) or the runner sees it, counting commands in flight."""
+
+    def __init__(self, inner: Any, flight: InFlight, *, reactive: bool) -> None:
+        self._inner, self._flight, self._reactive = inner, flight, reactive
+        self._methods = {spec.method for spec in driven().values()}
+
+    def __getattr__(self, name: str) -> Any:
+        found = getattr(self._inner, name)
+        if name not in self._methods:
+            return found
+
+        async def call(*args: Any) -> Any:
+            flight = self._flight
+            if self._reactive:
+                flight.reactive += 1
+                try:
+                    return await found(*args)
+                finally:
+                    flight.reactive -= 1
+            flight.script_sent += 1
+            flight.script_behind_reaction += flight.reactive > 0
+            return await found(*args)
+
+        return call
 
 
 def _ended(log: list[tuple[float, Any]], script_id: str) -> bool:
@@ -270,13 +322,7 @@ def burst(robot: str) -> list[ReactiveAction]:
         ),
         one("follow-gaze", "gaze-following", Action("LookInDirection", ("lowerLeft",)), when_busy="hold"),
         one("acknowledge-pause", "backchannel", Action("SayText", ("Mm-hm.",))),
-        one(
-            "blink",
-            "idle-motion",
-            Action("SetEyes", ("looking",)),
-            Action("Pause", (300,)),
-            Action("SetEyes", ("default",)),
-        ),
+        one("idle-blink", "idle-motion", Action("Blink", ())),
     ]
 
 
@@ -346,17 +392,32 @@ def at_start(scripts: list[ActionScript]) -> set[tuple[str, int]]:
     return first
 
 
-def compare(entry: RobotEntry, scripts: list[ActionScript], scale: float, seed: int) -> dict[str, Any]:
-    """What reactions add (a robot with them beside one without), and what a pair without any differs by."""
-    control = asyncio.run(run_session(entry, scripts, scale, False, seed))
-    test = asyncio.run(run_session(entry, scripts, scale, True, seed))
-    a, b = lateness(test["alone"], scripts), lateness(test["beside"], scripts)
+def compare(
+    entry: RobotEntry, scripts: list[ActionScript], scale: float, seed: int, policies: list[ScriptHolds]
+) -> list[dict[str, Any]]:
+    """What reactions add (a robot with them beside one without) under each policy, and what a pair
+    without any differs by; the sessions one after another in this process, on the same scripts and seed."""
+    control = asyncio.run(run_session(entry, scripts, scale, None, seed))
     c1, c2 = lateness(control["alone"], scripts), lateness(control["beside"], scripts)
-    added = {k: 1000 * (b[k] - a[k]) for k in a.keys() & b.keys()}
     noise = [1000 * (c2[k] - c1[k]) for k in c1.keys() & c2.keys()]
+    rows = []
+    for holds in policies:
+        test = asyncio.run(run_session(entry, scripts, scale, holds, seed))
+        rows.append({"policy": holds, **_effect(entry, scripts, test, noise)})
+    return rows
+
+
+def _effect(
+    entry: RobotEntry, scripts: list[ActionScript], test: dict[str, Any], noise: list[float]
+) -> dict[str, Any]:
+    a, b = lateness(test["alone"], scripts), lateness(test["beside"], scripts)
+    added = {k: 1000 * (b[k] - a[k]) for k in a.keys() & b.keys()}
     first = at_start(scripts)
     reactive = [e for _, e in test["beside"] if isinstance(e, ReactiveEvent)]
+    flight: InFlight = test["flight"]
     return {
+        "script_sent": flight.script_sent,
+        "behind_reaction": flight.script_behind_reaction,
         "robot": entry.name,
         "actions": len(added),
         "alone_p50": 1000 * statistics.median(a.values()),
@@ -387,13 +448,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scripts", type=int, default=24)
     parser.add_argument("--scale", type=float, default=0.25)
     parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument(
+        "--policies",
+        default="its-parts,every-part",
+        help="the arbiter's script_holds policies to run, side by side in this one session",
+    )
+    parser.add_argument(
+        "--robots", default="", help="comma-separated robot names (default: every simulated one)"
+    )
+    parser.add_argument("--only-scripts", action="store_true", help="skip the latency and load parts")
     args = parser.parse_args(argv)
     header = machine()
+    scripts = session_scripts(args.scripts, args.seed)
+    policies: list[ScriptHolds] = [p for p in args.policies.split(",") if p]  # type: ignore[misc]
+    wanted = {r for r in args.robots.split(",") if r}
+    entries = [e for e in registry.robots() if e.simulated and (not wanted or e.name in wanted)]
+    if args.only_scripts:  # a quick look, nothing written
+        for entry in entries:
+            for row in compare(entry, scripts, args.scale, args.seed, policies):
+                print({k: v for k, v in row.items() if k != "counts"}, row["counts"])
+        return 0
     lat = latency(args.percepts, args.gap_ms)
     rate, per = state_machine()
     submit_us, turn_us = asyncio.run(_arbiter_cost(5000))
-    scripts = session_scripts(args.scripts, args.seed)
-    rows = [compare(entry, scripts, args.scale, args.seed) for entry in registry.robots() if entry.simulated]
+    rows = [row for entry in entries for row in compare(entry, scripts, args.scale, args.seed, policies)]
     sent, received = lat["sent"], lat["received"]
     lines = [
         "# The reactive layer: percept to reaction, the state machine, scripts beside reactions",

@@ -38,7 +38,7 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Final, Literal
 
 from shared import logs
 from shared import ontology as onto
@@ -57,6 +57,7 @@ from shared.script_runner import (
 log = logs.get_logger("reactive_arbiter")
 
 QUIET_AFTER_CANCEL_S: Final = 2.0
+ScriptHolds = Literal["its-parts", "every-part"]
 ACTION_TIMEOUT_S: Final = 10.0  # a reaction is a few short moves: this is far beyond any of them
 
 
@@ -100,13 +101,16 @@ class Arbiter:
         clock: Clock | None = None,
         ontology: onto.Ontology | None = None,
         quiet_s: float = QUIET_AFTER_CANCEL_S,
+        script_holds: ScriptHolds = "its-parts",
     ) -> None:
         self.driver, self.robot, self.origin, self.emit = driver, robot, origin, emit
         self.clock: Clock = clock or LoopClock()
         self.quiet_s = quiet_s
+        self.script_holds = script_holds
         ontology = ontology or onto.load()
         self._specs = argument_specs(ontology)
         self._driven = driven(ontology)
+        self._every_part = frozenset(a.channel for a in self._driven.values())
         self._reserved: dict[str, str] = {}  # part → the id of the script that holds it
         self._running: dict[str, _Reaction] = {}  # part → the reaction using it
         self._held: dict[str, _Reaction] = {}  # rule → its newest held reaction
@@ -142,8 +146,11 @@ class Arbiter:
     def script_starts(self, script: ActionScript) -> dict[str, asyncio.Future[None]]:
         """``script`` takes its parts: stop the reactions on them now. If one was speaking, its speech is
         stopped, and the script's first voice command waits for that (the future answered for ``voice``)."""
-        calls, _ = self._realise(script.actionList, lenient=True)
-        parts = self._parts_of(calls)
+        if self.script_holds == "every-part":
+            parts = self._every_part
+        else:
+            calls, _ = self._realise(script.actionList, lenient=True)
+            parts = self._parts_of(calls)
         for part in parts:
             self._reserved[part] = script.id
         stop_speech = False

@@ -54,8 +54,8 @@ running script and the whole queue, and it stops the robot's speech and motion e
 
 The driver interface (what a bridge implements; see :class:`Driver`)
 --------------------------------------------------------------------
-One async method per ontology action that has a ``channel`` (:func:`driven`: the action's name in snake
-case), taking the action's wire arguments in the ontology's order, already checked against its
+One async method per ontology action that has a ``channel`` and that the driver performs (:func:`driven`: the
+action's name in snake case; :class:`Driver` lists those every robot has), taking the action's wire arguments in the ontology's order, already checked against its
 vocabularies, plus ``stop_speech`` and ``stop_motion``; for the ontology's actions today::
 
     async def say_text(self, text: str) -> Done
@@ -63,6 +63,7 @@ vocabularies, plus ``stop_speech`` and ``stop_motion``; for the ontology's actio
     async def look_in_direction(self, direction: str) -> Done         # look-direction
     async def set_eyes(self, emotion: str) -> Done                    # emotion
     async def tilt_head(self, side: str, amount: str) -> Done         # left/right, small/large
+    async def blink(self) -> Done
     async def stop_speech(self) -> None
     async def stop_motion(self) -> None
 
@@ -187,6 +188,24 @@ class Driver(Protocol):
 
 async def done_now() -> None:
     """A :data:`Done` for an action that is complete once the robot took it (an eye image, say)."""
+
+
+_carried_on: set[asyncio.Task[None]] = set()
+
+
+def carried_through(work: Awaitable[None]) -> Done:
+    """A :data:`Done` for ``work`` that goes on to its end when whoever waits stops waiting (a blink's
+    second half: a blink stopped half way still opens the eyes). A failure nobody waits for is logged."""
+    task = asyncio.ensure_future(work)
+    _carried_on.add(task)
+
+    def ended(task: asyncio.Task[None]) -> None:
+        _carried_on.discard(task)
+        if not task.cancelled() and not isinstance(task.exception(), Interrupted | type(None)):
+            log.warning("an action's last step failed", error=str(task.exception()))
+
+    task.add_done_callback(ended)
+    return asyncio.shield(task)
 
 
 # ---- clocks ----------------------------------------------------------------------------------------

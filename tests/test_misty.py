@@ -236,6 +236,48 @@ def test_each_emotion_shows_its_eye_image() -> None:
     run(body())
 
 
+def test_a_blink_shows_mistys_blink_image_then_the_eyes_it_showed() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            assert await rig.run(script(Action("Blink", ()), id="b1")) == "finished"
+            assert await rig.run(script(Action("SetEyes", ("terrified",)), Action("Blink", ()), id="b2")) == (
+                "finished"
+            )
+            calls = await rig.calls()
+            assert [(c["path"], c["body"]["FileName"], c["status"]) for c in calls] == [
+                ("images/display", "e_SystemBlinkStandard.jpg", 200),
+                ("images/display", "e_DefaultContent.jpg", 200),
+                ("images/display", "e_Terror.jpg", 200),
+                ("images/display", "e_SystemBlinkLarge.jpg", 200),
+                ("images/display", "e_Terror.jpg", 200),
+            ]
+            closed = calls[1]["t"] - calls[0]["t"]
+            assert 0.15 <= closed < 0.4  # Misty's own blinks keep the eyes closed 100-200 ms
+            assert rig.sim.state.image == "e_Terror.jpg"
+
+    run(body())
+
+
+def test_a_blink_stopped_half_way_opens_the_eyes_again_unless_new_eyes_were_shown() -> None:
+    async def body() -> None:
+        async with misty() as rig:
+            driver = rig.runner.driver
+            assert isinstance(driver, MistyDriver)
+            blinking = asyncio.ensure_future(await driver.blink())
+            blinking.cancel()  # as the arbiter stops a reaction a script preempts
+            await asyncio.gather(blinking, return_exceptions=True)
+            assert rig.sim.state.image == "e_SystemBlinkStandard.jpg"
+            await rig.until(lambda: rig.sim.state.image == "e_DefaultContent.jpg", 1.0)  # open at its time
+            blinking = asyncio.ensure_future(await driver.blink())
+            await (await driver.set_eyes("love"))  # a script's eyes, while the blink has them closed
+            await blinking
+            calls = [c["body"]["FileName"] for c in await rig.calls()]
+            assert calls[-2:] == ["e_SystemBlinkStandard.jpg", "e_Love.jpg"]  # not opened on the old eyes
+            assert rig.sim.state.image == "e_Love.jpg"
+
+    run(body())
+
+
 def test_speech_completes_on_its_tts_event_and_queues_behind_speech() -> None:
     async def body() -> None:
         async with misty() as rig:
@@ -564,6 +606,7 @@ ACTION_ARGS = {
     "LookInDirection": ["look-direction"],
     "SetEyes": ["emotion"],
     "TiltHead": ["tilt-side", "tilt-amount"],
+    "Blink": [],
 }
 valid_action = st.one_of(
     *(

@@ -93,6 +93,7 @@ def every_action() -> list[Action]:
         *(Action("TiltHead", (side, "small")) for side in values("tilt-side")),
         Action("SayText", ("Hello.",)),
         Action("Pause", (10,)),
+        Action("Blink", ()),
     ]
 
 
@@ -343,6 +344,8 @@ def _commands(action: Action) -> tuple[mapping.Command, ...]:
         return (mapping.point(str(action.args[0]), str(action.args[1])),)
     if action.name == "SetEyes":
         return (mapping.eyes(str(action.args[0])),)
+    if action.name == "Blink":  # after the SetEyes of every_action(): back to the last one's colour
+        return mapping.blink(mapping.EYES[values("emotion")[-1]])
     return ()
 
 
@@ -362,11 +365,35 @@ def test_the_robot_ends_where_the_mapping_sends_it() -> None:
     run(body())
 
 
+def test_a_blink_turns_the_face_leds_off_and_back_to_their_colour_even_when_stopped() -> None:
+    async def body() -> None:
+        async with rig() as r:
+            assert await r.run(script(Action("SetEyes", ("love",)), Action("Blink", ()))) == "finished"
+            fades = [c["args"] for c in r.sent() if c["method"] == "fadeRGB"]
+            love = list(mapping.EYES["love"])
+            assert _rounded(fades) == _rounded(
+                [["FaceLeds", *love, 0.3], ["FaceLeds", 0.0, 0.0, 0.0, 0.05], ["FaceLeds", *love, 0.05]]
+            )
+            assert r.nao.state()["leds"]["FaceLeds"] == pytest.approx(love, abs=1e-6)  # type: ignore[union-attr]
+            driver = r.runner.driver
+            assert isinstance(driver, NaoDriver)
+            since = len(r.nao.calls())  # type: ignore[union-attr]
+            blinking = asyncio.ensure_future(await driver.blink())
+            blinking.cancel()  # as the arbiter stops a reaction a script preempts
+            await asyncio.gather(blinking, return_exceptions=True)
+            await r.until(lambda: len([c for c in r.sent(since) if c["method"] == "fadeRGB"]) == 2, 2.0)
+            fades = [c["args"] for c in r.sent(since) if c["method"] == "fadeRGB"]
+            assert _rounded(fades) == _rounded([["FaceLeds", 0.0, 0.0, 0.0, 0.05], ["FaceLeds", *love, 0.05]])
+            assert r.nao.state()["leds"]["FaceLeds"] == pytest.approx(love, abs=1e-6)  # type: ignore[union-attr]
+
+    run(body())
+
+
 def test_the_capabilities_name_the_substitute() -> None:
     async def body() -> None:
         async with rig() as r:
             caps = r.runner.capabilities()
-            assert set(caps.actions) == {"SayText", "PointAt", "LookInDirection", "SetEyes", "Pause"}
+            assert set(caps.actions) == {"SayText", "PointAt", "LookInDirection", "SetEyes", "Blink", "Pause"}
             assert "TiltHead" in caps.substitutes and "head roll" in caps.substitutes["TiltHead"]
 
     run(body())

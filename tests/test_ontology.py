@@ -74,8 +74,10 @@ def test_robot_actions_keep_the_original_vocabulary(o):
         "LookInDirection",
         "SetEyes",
         "TiltHead",
+        "Blink",  # not the original's: added for the reactive layer (docs/reactive.md)
         "Pause",
     ]
+    assert o.action_by_name["Blink"].channel == "eyes" and not o.action_by_name["Blink"].args
     look = o.action_by_name["LookInDirection"]
     assert [p.type for p in look.params] == ["look-direction"]
     wire = {v.value for v in o.symbols("look-direction").values()}

@@ -27,7 +27,7 @@ import pytest
 
 from services.planner.behaviour import plan_behaviour
 from services.reachy_bridge import mapping
-from services.reachy_bridge.client import LIMITS, ReachyClient, tilt_of
+from services.reachy_bridge.client import LIMITS, Move, ReachyClient, tilt_of
 from services.reachy_bridge.driver import ACTIONS, SUBSTITUTIONS, ReachyDriver
 from services.reachy_bridge.mapping import Pose, Timing
 from services.reachy_bridge.simulator.daemon import Daemon
@@ -214,7 +214,7 @@ def test_every_mapped_pose_is_inside_the_documented_ranges(start: Pose) -> None:
 
 def test_the_driver_covers_every_ontology_action_natively_or_by_its_own_means() -> None:
     assert set(ACTIONS) | set(SUBSTITUTIONS) == set(driven())
-    assert set(SUBSTITUTIONS) == {"PointAt", "SetEyes"} and "TiltHead" in ACTIONS
+    assert set(SUBSTITUTIONS) == {"PointAt", "SetEyes", "Blink"} and "TiltHead" in ACTIONS
 
 
 def test_tilt_is_the_head_roll_toward_the_robots_side_and_keeps_the_gaze() -> None:
@@ -295,6 +295,32 @@ def test_a_move_that_comes_while_another_runs_takes_over_and_keeps_both_targets(
             await asyncio.wait_for(asyncio.gather(look, eyes), 5)
             reported = await settled(driver.client)
             assert_landed(reported, Pose(yaw=30, pitch=-10, antennas=(-40, 40)))
+
+    asyncio.run(main())
+
+
+def test_a_blink_is_an_antenna_twitch_out_and_back_that_the_daemon_runs(daemon: Daemon) -> None:
+    """Reachy Mini has no eyes: a Blink is two gotos, the antennas 20° apart and back to where they were
+    (here a SetEyes's), each started by the daemon; the rest of the pose is kept."""
+
+    async def main() -> None:
+        async with driving(daemon) as driver:
+            sent: list[Pose] = []
+            goto = driver.client.goto
+
+            async def noting(pose: Pose, seconds: float) -> Move:
+                sent.append(pose)
+                return await goto(pose, seconds)
+
+            driver.client.goto = noting  # type: ignore[method-assign]
+            await asyncio.wait_for(await driver.set_eyes("happy"), 5)
+            await asyncio.wait_for(await driver.blink(), 5)
+            happy = mapping.eyes(Pose(), "happy")
+            assert [p.antennas for p in sent] == [(-40, 40), (-60, 60), (-40, 40)]
+            assert {(p.roll, p.pitch, p.yaw, p.body_yaw) for p in sent} == {
+                (happy.roll, happy.pitch, happy.yaw, happy.body_yaw)
+            }
+            assert_landed(await settled(driver.client, target=happy), happy)
 
     asyncio.run(main())
 

@@ -50,7 +50,7 @@ def problems(rule: dict[str, Any]) -> list[str]:
 
 def test_the_default_rules_load_and_cover_every_behaviour() -> None:
     rules = load_rules()
-    assert {r.behaviour for r in rules.rules} == {"gaze-following", "backchannel", "idle-motion"}
+    assert {r.behaviour for r in rules.rules} == {"gaze-following", "backchannel", "idle-motion", "blink"}
     assert {r.on for r in rules.rules} == {"gaze", "mutual-gaze", "speech-pause", "speaking", "idle"}
     assert all(r.max_per_minute > 0 and r.refractory_s > 0 for r in rules.rules)
 
@@ -152,10 +152,33 @@ def test_backchannels_come_at_pauses_after_enough_speech_and_while_the_user_spea
 def test_idle_motion_comes_after_a_quiet_spell_only() -> None:
     r = reactions()
     r.observe(now=0.0, looking="down")  # moves the head
-    assert r.tick(3.9) == []
-    (idle,) = r.tick(4.0)
+
+    def moves(got: list[Any]) -> list[Any]:
+        return [x for x in got if x.rule.name == "idle-motion"]
+
+    assert moves(r.tick(3.9)) == []
+    (idle,) = moves(r.tick(4.0))
     assert idle.rule.name == "idle-motion" and idle.rule.when_busy == "drop"
-    assert r.tick(5.0) == []
+    assert moves(r.tick(5.0)) == []
+
+
+def test_an_idle_robot_blinks_within_its_rate_limit_and_refractory_time() -> None:
+    r = reactions()
+    r.observe(now=0.0, looking="down")  # moves the head
+    blinks, done = [], set()
+    for i in range(1, 1201):  # two minutes of ticks, the user still
+        for x in r.tick(i * 0.1):
+            if x.rule.name == "idle-blink":
+                blinks.append(round(i * 0.1, 1))
+                done.add(x.actions)
+    (rule,) = (x for x in r.rules.rules if x.name == "idle-blink")
+    assert rule.behaviour == "blink" and rule.when_busy == "drop"
+    assert blinks[0] == 2.0  # after a quiet spell of after-s
+    assert all(b - a >= rule.refractory_s for a, b in zip(blinks, blinks[1:], strict=False))
+    assert 2 * 10 <= len(blinks) <= 2 * rule.max_per_minute  # it keeps blinking, within its limit
+    assert r.suppressed["idle-blink"] > 0  # its limits held it back in between
+    assert r.reacted["idle-motion"] > 0  # and the idle motion still comes: each idle rule its own clock
+    assert done == {(Action("Blink", ()),)}
 
 
 def test_the_same_seed_and_calls_give_the_same_reactions() -> None:

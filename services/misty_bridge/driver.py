@@ -2,8 +2,9 @@
 
 Each action method maps the action (``mapping.py``, pure), sends Misty's REST call and returns its
 completion: speech on ``TextToSpeechComplete``, a motion after its ``Duration`` (Misty has no
-motion-complete event), the eyes once Misty took the image. ``stop_speech`` is ``tts/stop``,
-``stop_motion`` is ``halt``.
+motion-complete event), the eyes once Misty took the image, a blink once the eyes are shown again.
+``stop_speech`` is ``tts/stop``, ``stop_motion`` is ``halt``. A blink stopped half way (a script
+preempting it) still shows the eyes again at its time, unless a ``SetEyes`` came since.
 
 A script starts only once the event stream is up (:meth:`MistyDriver.ready`, within ``READY_TIMEOUT``):
 after a restart Misty answers HTTP at once, and a script started then would run its motions and fail
@@ -19,10 +20,21 @@ from collections.abc import Awaitable, Callable, Mapping
 from typing import Final
 
 from services.misty_bridge.client import MistyClient
-from services.misty_bridge.mapping import ArmsPose, HeadPose, Timing, eyes, look, point, speech_seconds, tilt
+from services.misty_bridge.mapping import (
+    EYES,
+    ArmsPose,
+    HeadPose,
+    Timing,
+    blink,
+    eyes,
+    look,
+    point,
+    speech_seconds,
+    tilt,
+)
 from shared.messages import Action
 from shared.robot_limits import Limits
-from shared.script_runner import Done, Substitution, done_now
+from shared.script_runner import Done, Substitution, carried_through, done_now
 
 READY_TIMEOUT: Final = 3.0  # for the event stream before a script starts (it reconnects within 1 s)
 SPEECH_SLACK: Final = 1.5  # a speech's time limit: its estimated length times this
@@ -36,7 +48,9 @@ class MistyDriver:
     Durations, as a robot would be, and a ``sleep`` on its faster clock.
     """
 
-    actions: frozenset[str] = frozenset({"SayText", "LookInDirection", "TiltHead", "PointAt", "SetEyes"})
+    actions: frozenset[str] = frozenset(
+        {"SayText", "LookInDirection", "TiltHead", "PointAt", "SetEyes", "Blink"}
+    )
     substitutions: Mapping[str, Substitution] = {}
 
     def __init__(
@@ -48,6 +62,7 @@ class MistyDriver:
     ) -> None:
         self.client, self.timing, self.sleep = client, timing or Timing(), sleep
         self.head, self.arms = HeadPose(), ArmsPose()
+        self.eyes_shown = EYES["default"]  # the image a blink opens the eyes on
 
     @property
     def limits(self) -> Limits:
@@ -67,6 +82,7 @@ class MistyDriver:
             "LookInDirection": self.timing.look,
             "TiltHead": self.timing.tilt,
             "PointAt": self.timing.point,
+            "Blink": self.timing.blink,
         }.get(call.name, 0.0)
 
     async def say_text(self, text: str) -> Done:
@@ -85,8 +101,19 @@ class MistyDriver:
         return self.sleep(seconds)
 
     async def set_eyes(self, emotion: str) -> Done:
-        await self.client.display_image(eyes(emotion))
+        self.eyes_shown = eyes(emotion)
+        await self.client.display_image(self.eyes_shown)
         return done_now()
+
+    async def blink(self) -> Done:
+        shown = self.eyes_shown
+        await self.client.display_image(blink(shown))
+        return carried_through(self._open_eyes(shown))  # stopped or not, the eyes open again
+
+    async def _open_eyes(self, shown: str) -> None:
+        await self.sleep(self.timing.blink)
+        if self.eyes_shown == shown:  # else a SetEyes since has shown other eyes
+            await self.client.display_image(shown)
 
     async def stop_speech(self) -> None:
         await self.client.stop_speech()

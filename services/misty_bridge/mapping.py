@@ -12,6 +12,7 @@ table does not. Angles are degrees (Misty: pitch −40 up … 26 down, roll −4
 | ``TiltHead side amount`` | ``POST head {Pitch, Roll, Yaw, Duration: 0.4}``, pitch and yaw kept, roll: left small −8, left large −25, right small 8, right large 25 | after ``Duration`` |
 | ``PointAt d arm`` | ``POST arms/set {LeftArmPosition, RightArmPosition, Duration: 0.8, Units: degrees}``, the named arm(s) (left, right, both) to the elevation of ``d``, the other kept: upwards −25; upperLeft, up, upperRight −15; straightOut, left, center, right 0; lowerLeft, down, lowerRight 35; downwards 45; default 90 (rest). Misty's arms only swing up and down, so a direction's left/right part is not shown by the arm | after ``Duration`` |
 | ``SetEyes e`` | ``POST images/display {FileName, Alpha: 1}``: happy e_Admiration, confused e_ApprehensionConcerned, thinking e_Contempt, scared e_Fear, terrified e_Terror, love e_Love, looking e_ApprehensionConcerned, default e_DefaultContent (``.jpg``) | once Misty took it |
+| ``Blink`` | ``POST images/display {FileName, Alpha: 1}`` with the blink image of the eyes shown (Misty's own default blink mapping: e_SystemBlinkLarge for e_Terror, e_SystemBlinkStandard for the others used here), then after 0.15 s the eyes shown again (the last ``SetEyes``'s, e_DefaultContent at first) | once the eyes are shown again |
 | ``Pause ms`` | none: the script runner waits | after ``ms`` |
 | stop speech / stop motion | ``POST tts/stop`` / ``POST halt`` | |
 
@@ -64,6 +65,26 @@ EYES: Final = {
     "looking": "e_ApprehensionConcerned.jpg",
     "default": "e_DefaultContent.jpg",
 }
+# Misty's own blink images (its default blink settings, GetBlinkSettings): the large one for wide-open
+# eyes, the standard one for the rest; its eyes stay closed 100-200 ms, so a blink here takes 0.15 s.
+BLINK_LARGE: Final = "e_SystemBlinkLarge.jpg"
+BLINK_STANDARD: Final = "e_SystemBlinkStandard.jpg"
+WIDE_EYES: Final = frozenset(
+    f"e_{name}.jpg"
+    for name in (
+        "Amazement",
+        "EcstacyStarryEyed",
+        "JoyGoofy2",
+        "Rage",
+        "Rage3",
+        "Rage4",
+        "Surprise",
+        "Terror",
+        "Terror2",
+        "TerrorLeft",
+        "TerrorRight",
+    )
+)
 
 
 # Misty's speaking rate, for an utterance's expected length (its completion bound, not its timing):
@@ -83,6 +104,7 @@ class Timing:
     look: float = 0.6
     tilt: float = 0.4
     point: float = 0.8
+    blink: float = 0.15  # how long the eyes stay closed
 
 
 @dataclass(frozen=True, slots=True)
@@ -120,3 +142,8 @@ def point(arms: ArmsPose, direction: str, arm: str) -> ArmsPose:
 
 def eyes(emotion: str) -> str:
     return EYES[emotion]
+
+
+def blink(shown: str) -> str:
+    """The image Misty blinks with while showing ``shown`` (its default blink mapping)."""
+    return BLINK_LARGE if shown in WIDE_EYES else BLINK_STANDARD

@@ -24,6 +24,6 @@ ROBOT: Final = RobotEntry(
         port=8080,
     ),
     http_port=8765,
-    actions=frozenset({"SayText", "LookInDirection", "TiltHead", "PointAt", "SetEyes"}),
+    actions=frozenset({"SayText", "LookInDirection", "TiltHead", "PointAt", "SetEyes", "Blink"}),
     simulated="services.misty_bridge.simulated",
 )

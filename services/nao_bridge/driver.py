@@ -23,6 +23,9 @@ arms (``ALMotion.killTasksUsingResources``), leaving walking and balance alone; 
 client's stop session. An action cut short by either completes with :class:`Interrupted`, and so does
 speech that someone else stopped (NAO raised ``ALTextToSpeech/TextInterrupted`` rather than ``TextDone``
 and the bridge had not stopped it). ``TiltHead`` is substituted (``mapping.TILT_DESCRIPTION``).
+``Blink`` is two fades of the face LEDs, off and back to the colour of the last ``SetEyes``; a blink
+stopped half way (a script preempting it) still lights them again at its time, unless a ``SetEyes``
+came since.
 
 :func:`prepare` readies a freshly connected robot: stiff joints (``wakeUp``), BasicAwareness off where
 autonomous life exists (it turns the head toward people and would fight every gaze command), and an
@@ -42,11 +45,11 @@ from services.nao_bridge.joints import CHAINS, LIMITS
 from shared import logs
 from shared.messages import Action
 from shared.robot_limits import Limits
-from shared.script_runner import Done, DriverError, Interrupted, Substitution, done_now
+from shared.script_runner import Done, DriverError, Interrupted, Substitution, carried_through, done_now
 
 log = logs.get_logger("nao_bridge.driver")
 
-ACTIONS: Final = frozenset({"SayText", "PointAt", "LookInDirection", "SetEyes"})
+ACTIONS: Final = frozenset({"SayText", "PointAt", "LookInDirection", "SetEyes", "Blink"})
 SUBSTITUTIONS: Final = {"TiltHead": Substitution(mapping.TILT_DESCRIPTION, mapping.tilt_substitute)}
 MOVING: Final = [*CHAINS["Head"], *CHAINS["LArm"], *CHAINS["RArm"]]  # what stop_motion stops
 PREPARE_TIMEOUT: Final = 30.0
@@ -77,6 +80,8 @@ class NaoDriver:
     def __init__(self, client: Robot) -> None:
         self.client = client
         self._stops = {"speech": 0, "motion": 0, "leds": 0}  # how often each was stopped
+        self._eyes = mapping.EYES["default"]  # the face LEDs' colour, which a blink comes back to
+        self._eyes_set = 0  # how many SetEyes so far: a blink does not undo one sent meanwhile
 
     @property
     def limits(self) -> Limits:
@@ -94,6 +99,8 @@ class NaoDriver:
         """How long a started ``action`` may take before the driver stops and fails it (the runner's
         optional hook): its own duration times :data:`TIME_MARGIN` plus :data:`TIME_SLACK`, and the
         stop's own answer."""
+        if action.name == "Blink":
+            return sum(_limit(fade) for fade in mapping.blink(self._eyes)) + STOP_TIMEOUT
         command = _command(action)
         return None if command is None else _limit(command) + STOP_TIMEOUT
 
@@ -121,7 +128,20 @@ class NaoDriver:
         return await self._act(_mapped(mapping.look, direction), "motion")
 
     async def set_eyes(self, emotion: str) -> Done:
-        return await self._act(_mapped(mapping.eyes, emotion), "leds")
+        fade = _mapped(mapping.eyes, emotion)
+        self._eyes, self._eyes_set = fade.rgb, self._eyes_set + 1
+        return await self._act(fade, "leds")
+
+    async def blink(self) -> Done:
+        shut, reopen = mapping.blink(self._eyes)
+        closing = await self._act(shut, "leds")
+        return carried_through(self._reopen(closing, reopen, self._eyes_set))  # stopped or not
+
+    async def _reopen(self, closing: Done, reopen: mapping.Fade, eyes_set: int) -> None:
+        """The blink's second half once the LEDs are off, unless a SetEyes since has lit them."""
+        await closing
+        if self._eyes_set == eyes_set:
+            await (await self._act(reopen, "leds"))
 
     async def tilt_head(self, side: str, amount: str) -> Done:
         raise DriverError("NAO has no head roll: TiltHead is substituted, never sent")

@@ -11,6 +11,7 @@ One frame for every robot: left and right are the robot's own. NAO's axes alread
 | `LookInDirection d` | `ALMotion.angleInterpolation(["HeadYaw", "HeadPitch"], [[yaw], [pitch]], [[0.6], [0.6]], True)` | yaw +30° (…Left, `left`) / 0 / −30° (…Right, `right`); pitch −25° (`upper…`, `up`) / 0 / +25° (`down`) / +23° (`lowerLeft`, `lowerRight`: at 30° of yaw NAO's anti-collision table allows 23.77° down) |
 | `PointAt d arm` | `ALMotion.angleInterpolation([<S>ShoulderPitch, <S>ShoulderRoll, <S>ElbowYaw, <S>ElbowRoll, <S>WristYaw, <S>Hand], [[a] …], [[1.2] …], True)`, S = L, R or both in one call | a look direction: straight arm (ElbowRoll −2° L / +2° R), ElbowYaw 0, WristYaw 0, open hand (1.0), ShoulderPitch −30° (upper row) / 0 / +25° (lower row), ShoulderRoll +30° (left) / 0 / −30° (right), each clamped to its arm (L −18…76°, R −76…18°); `upwards` pitch −90°, `straightOut` 0°, `downwards` +45°, roll 0; `default` the rest pose: ShoulderPitch 80°, ShoulderRoll +8° L / −8° R, ElbowYaw −70° L / +70° R, ElbowRoll −30° L / +30° R, WristYaw 0, hand 0.3 |
 | `SetEyes e` | `ALLeds.fadeRGB("FaceLeds", r, g, b, 0.3)` | happy (1, .8, 0) yellow; confused (0, .3, 1) blue; thinking (.6, 0, 1) violet; scared (1, 0, 0) red; terrified (1, 0, .3) crimson; love (1, .2, .6) pink; looking (0, 1, 1) cyan; default (1, 1, 1) white |
+| `Blink` | `ALLeds.fadeRGB("FaceLeds", 0, 0, 0, 0.05)`, then `ALLeds.fadeRGB("FaceLeds", r, g, b, 0.05)` | the face LEDs off and back to the colour they showed (the last `SetEyes`, white at first): NAO has no eyelids |
 | `TiltHead side amount` | **substituted**: NAO has no head roll | `LookInDirection lowerLeft` (side `left`) / `lowerRight` (`right`), small and large alike: the head turns 30° to that side and dips 23° (the runner reports `substituted`, then the look's own events) |
 | `Pause ms` | none: the script runner waits | |
 
@@ -37,6 +38,8 @@ SPEECH_CHARS_PER_SECOND: Final = 15.0  # at NAOqi's default speed (100): the bri
 HEAD_S: Final = 0.6
 ARM_S: Final = 1.2
 FADE_S: Final = 0.3
+BLINK_FADE_S: Final = 0.05  # each half of a blink: off, then on again
+OFF: Final = (0.0, 0.0, 0.0)
 FACE: Final = "FaceLeds"
 
 # Degrees in the robot's frame: (yaw toward the left, pitch down) for the head.
@@ -176,6 +179,11 @@ def point(direction: str, arm: str) -> Move:
 
 def eyes(emotion: str) -> Fade:
     return Fade(FACE, _choose(EYES, emotion, "SetEyes emotion"), FADE_S)
+
+
+def blink(shown: tuple[float, float, float]) -> tuple[Fade, Fade]:
+    """A blink of the face LEDs: off, then back to ``shown`` (the colour they had)."""
+    return Fade(FACE, OFF, BLINK_FADE_S), Fade(FACE, shown, BLINK_FADE_S)
 
 
 def tilt_substitute(action: Action) -> Sequence[Action]:

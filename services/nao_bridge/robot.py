@@ -24,7 +24,7 @@ ROBOT: Final = RobotEntry(
         port=9559,  # NAOqi's own
     ),
     http_port=8766,
-    actions=frozenset({"SayText", "LookInDirection", "PointAt", "SetEyes"}),
+    actions=frozenset({"SayText", "LookInDirection", "PointAt", "SetEyes", "Blink"}),
     substitutes=frozenset({"TiltHead"}),
     simulated="services.nao_bridge.simulated",
 )

@@ -27,9 +27,12 @@ time limit (:meth:`ReachyDriver.time_limit`, which the runner waits plus its gra
 action on the robot) is its move's duration, or its sound's length (before the sound is made, the
 text's length at ``speech.WORDS_PER_MINUTE`` times ``ESTIMATE_SLACK``).
 
-``PointAt`` and ``SetEyes`` are done by the robot's own means, not by its arms or eyes (it has neither):
-they are reported as substitutions (``mapping.POINT_DESCRIPTION``, ``mapping.EYES_DESCRIPTION``) whose
-substitute is the action itself, performed as the table in ``mapping.py`` says.
+``PointAt``, ``SetEyes`` and ``Blink`` are done by the robot's own means, not by its arms or eyes (it has
+neither): they are reported as substitutions (``mapping.POINT_DESCRIPTION``, ``mapping.EYES_DESCRIPTION``,
+``mapping.BLINK_DESCRIPTION``) whose substitute is the action itself, performed as the table in
+``mapping.py`` says. A blink is an antenna twitch of two moves; one stopped half way (a script
+preempting it) still brings the antennas back, unless the robot's motion was stopped (a Cancel) or
+something since has set them.
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ from services.reachy_bridge.mapping import Pose, Timing
 from shared import logs
 from shared.messages import Action
 from shared.robot_limits import Limits
-from shared.script_runner import Done, DriverError, Interrupted, Substitution
+from shared.script_runner import Done, DriverError, Interrupted, Substitution, carried_through
 
 log = logs.get_logger("reachy_bridge.driver")
 
@@ -58,6 +61,7 @@ ACTIONS: Final = frozenset({"SayText", "LookInDirection", "TiltHead"})
 SUBSTITUTIONS: Final = {
     "PointAt": Substitution(mapping.POINT_DESCRIPTION, mapping.by_own_means),
     "SetEyes": Substitution(mapping.EYES_DESCRIPTION, mapping.by_own_means),
+    "Blink": Substitution(mapping.BLINK_DESCRIPTION, mapping.by_own_means),
 }
 START_TIMEOUT: Final = 5.0  # for the daemon's move_started after it took the goto
 READY_TIMEOUT: Final = 3.0  # for the move-event stream before a script starts
@@ -145,6 +149,7 @@ class ReachyDriver:
             "TiltHead": self.timing.tilt,
             "PointAt": self.timing.point,
             "SetEyes": self.timing.eyes,
+            "Blink": 2 * self.timing.twitch,
         }.get(call.name, 0.0)
 
     def _scaled_seconds(self, seconds: float) -> float:
@@ -162,6 +167,24 @@ class ReachyDriver:
 
     async def set_eyes(self, emotion: str) -> Done:
         return await self._move(lambda pose: mapping.eyes(pose, emotion), self.timing.eyes)
+
+    async def blink(self) -> Done:
+        before: list[Pose] = []
+
+        def out(pose: Pose) -> Pose:
+            before.append(pose)
+            return mapping.twitch(pose)
+
+        twitched = await self._move(out, self.timing.twitch)
+        return carried_through(self._twitch_back(twitched, before))  # stopped or not, unless interrupted
+
+    async def _twitch_back(self, twitched: Done, before: list[Pose]) -> None:
+        """The twitch's second half, once the antennas are out; not after a stop of the robot's motion
+        (a Cancel: a stopped robot stays still)."""
+        await twitched
+        (start,) = before
+        out = mapping.twitch(start)
+        await (await self._move(lambda pose: mapping.untwitch(pose, start, out), self.timing.twitch))
 
     async def say_text(self, text: str) -> Done:
         sound = await self._sound(text)

@@ -15,6 +15,7 @@ documented ranges by the client (``client.LIMITS``) before it is sent.
 | ``TiltHead side amount`` | **native** (head roll): roll −10 small / −22 large to the robot's left, +10 / +22 to its right; gaze (pitch, yaw), body and antennas kept | 0.4 s |
 | ``PointAt d arm`` | **by other means** (no arms): head and body turn toward ``d``: body yaw +30 (…Left, ``left``) / 0 / −30 (…Right, ``right``), head yaw +45 / 0 / −45, pitch −20 (upper row) / 0 / +20 (lower row); ``upwards`` pitch −25, ``straightOut`` 0, ``downwards`` +25, facing ahead; ``default`` (the arm's rest) faces ahead level, body 0. ``arm`` is not shown. Antennas kept | 0.8 s |
 | ``SetEyes e`` | **by other means** (no eyes to light): antennas and a head motion, gaze yaw and body kept: happy antennas (−40, 40) pitch −10; confused (−35, 0) roll +15; thinking (−25, 25) pitch −15 roll −10; scared (0, 0) pitch +15; terrified (20, −20) pitch +25; love (−30, 30) pitch −5 roll −10; looking (−10, 10) pitch 0 roll 0; default (−10, 10) pitch 0 roll 0 | 0.5 s |
+| ``Blink`` | **by other means** (no eyes to blink): an antenna twitch, both antennas 20° outward and back to where they were, everything else kept | 0.12 s out, 0.12 s back |
 | ``SayText text`` | none: speech (``speech.py``: eSpeak NG on the host, played by the daemon) | its audio's length |
 | ``Pause ms`` | none: the script runner waits | |
 
@@ -60,9 +61,10 @@ class Timing:
     tilt: float = 0.4
     point: float = 0.8
     eyes: float = 0.5
+    twitch: float = 0.12  # each half of an antenna twitch
 
     def scaled(self, scale: float) -> Timing:
-        return Timing(*(getattr(self, f) * scale for f in ("look", "tilt", "point", "eyes")))
+        return Timing(*(getattr(self, f) * scale for f in ("look", "tilt", "point", "eyes", "twitch")))
 
 
 LOOK: Final[dict[str, tuple[float, float]]] = {  # direction → (yaw toward the left, pitch down)
@@ -112,6 +114,10 @@ POINT_DESCRIPTION: Final = (
     "head and body orientation for PointAt: Reachy Mini has no arms, so the body turns toward the "
     "direction's side and the head further, looking where an arm would point (the arm is not shown)"
 )
+TWITCH_DEG: Final = 20.0  # how far each antenna flicks outward in a twitch
+BLINK_DESCRIPTION: Final = (
+    "an antenna twitch for Blink: Reachy Mini has no eyes to blink, so both antennas flick outward and back"
+)
 EYES_DESCRIPTION: Final = (
     "antenna pose and head motion for SetEyes: Reachy Mini has no eye lights, so each emotion is a pose "
     "of the two antennas with a head pitch and roll (the gaze's direction kept)"
@@ -146,6 +152,19 @@ def eyes(pose: Pose, emotion: str) -> Pose:
     """``pose`` with the antennas and head pitch and roll of ``emotion``; gaze yaw and body kept."""
     antennas, pitch, roll = _choose(EYES, emotion, "SetEyes emotion")
     return replace(pose, antennas=antennas, pitch=pitch, roll=roll)
+
+
+def twitch(pose: Pose) -> Pose:
+    """``pose`` with both antennas flicked :data:`TWITCH_DEG` outward (right more negative, left more
+    positive: apart, as the daemon's angles go)."""
+    right, left = pose.antennas
+    return replace(pose, antennas=(right - TWITCH_DEG, left + TWITCH_DEG))
+
+
+def untwitch(pose: Pose, before: Pose, twitched: Pose) -> Pose:
+    """``pose`` with the antennas back where they were ``before`` a twitch, if they are still where the
+    twitch put them (else something since has set them, and that stays)."""
+    return replace(pose, antennas=before.antennas) if pose.antennas == twitched.antennas else pose
 
 
 def by_own_means(action: Action) -> Sequence[Action]:

@@ -30,6 +30,6 @@ ROBOT: Final = RobotEntry(
     ),
     http_port=8767,
     actions=frozenset({"SayText", "LookInDirection", "TiltHead"}),
-    substitutes=frozenset({"PointAt", "SetEyes"}),
+    substitutes=frozenset({"PointAt", "SetEyes", "Blink"}),
     simulated="services.reachy_bridge.simulated",
 )

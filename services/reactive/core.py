@@ -7,7 +7,8 @@ where they look, where their face is) and, per rule, when it last fired. Each pe
 - ``gaze`` / ``mutual-gaze``: ``looking`` changed, to a direction / to the robot;
 - ``speech-pause``: ``speaking`` went from true to false after at least ``min-speech-s`` of speech;
 - ``speaking``: the user has spoken ``after-s`` without a pause (a tick; again every ``after-s``);
-- ``idle``: no reaction moved the head for ``after-s`` (a tick).
+- ``idle``: no reaction moved the head for ``after-s`` (a tick); an idle rule held back by its limits
+  waits another ``after-s`` before it tries again (each idle rule on its own clock).
 
 A rule that fires reacts only if its refractory time has passed since its last reaction and it had fewer
 than ``max-per-minute`` in the last 60 s; otherwise it is counted as suppressed (:attr:`Reactions.suppressed`).
@@ -66,6 +67,7 @@ class Reactions:
         self._user = _User()
         self._fired = {r.name: _Fired() for r in rules.rules}
         self._head_at: float | None = None  # the last reaction that moved the head (or the start)
+        self._idle_retry: dict[str, float] = {}  # idle rule → when it was last held back
         self.suppressed: Counter[str] = Counter()  # rule → reactions held back by rate or refractory time
         self.reacted: Counter[str] = Counter()
 
@@ -121,15 +123,19 @@ class Reactions:
                     reaction = self._react(rule, now)
                     if reaction is not None:
                         reactions.append(reaction)
-            elif rule.on == "idle" and now - self._head_at >= rule.after_s:
+            elif rule.on == "idle" and now - self._quiet_since(rule) >= rule.after_s:
                 reaction = self._react(rule, now)
                 if reaction is not None:
                     reactions.append(reaction)
-                else:
-                    self._head_at = now  # held back: try again after another quiet spell
+                else:  # held back: this rule tries again after another quiet spell (the others keep theirs)
+                    self._idle_retry[rule.name] = now
         return reactions
 
     # ---- inside --------------------------------------------------------------------------------------
+    def _quiet_since(self, rule: Rule) -> float:
+        assert self._head_at is not None
+        return max(self._head_at, self._idle_retry.get(rule.name, float("-inf")))
+
     def _react(self, rule: Rule, now: float) -> Reaction | None:
         fired = self._fired[rule.name]
         while fired.times and now - fired.times[0] >= WINDOW_S:

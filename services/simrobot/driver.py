@@ -1,6 +1,6 @@
 """The stand-in's driver: every ontology action performed by waiting its nominal time, no robot called.
 
-Speech takes :data:`WORD_MS` a word; a motion its :data:`MOTION_MS`; an eye expression no time. The
+Speech takes :data:`WORD_MS` a word; a motion its :data:`MOTION_MS`; an eye expression or a blink no time. The
 runner keeps the timing semantics (due times, speech queueing, one command at a time per part), so this
 only says when each command completes. ``stop_speech`` / ``stop_motion`` cut what is in progress short
 (:class:`~shared.script_runner.Interrupted`), as on a robot. It sends nothing anywhere, so its limits
@@ -55,6 +55,9 @@ class StandInDriver:
 
     async def tilt_head(self, side: str, amount: str) -> Done:
         return self._for("motion", MOTION_MS["TiltHead"])
+
+    async def blink(self) -> Done:
+        return done_now()
 
     async def stop_speech(self) -> None:
         self._stop("speech")

@@ -85,6 +85,9 @@ class RecordingDriver:
     async def tilt_head(self, side: str, amount: str) -> Done:
         return await self._call("tilt_head", side, amount)
 
+    async def blink(self) -> Done:
+        return await self._call("blink")
+
     async def stop_speech(self) -> None:
         await self.inner.stop_speech()
 

@@ -83,7 +83,8 @@ BUILT_IN_EMOTIONS: Final = [
     "SleepingZZZ",
     "Sleepy",
 ]
-IMAGES: Final = frozenset(f"e_{name}.jpg" for name in BUILT_IN_EMOTIONS)
+SYSTEM_IMAGES: Final = ["SystemBlinkLarge", "SystemBlinkStandard"]  # the images Misty blinks with
+IMAGES: Final = frozenset(f"e_{name}.jpg" for name in [*BUILT_IN_EMOTIONS, *SYSTEM_IMAGES])
 TRANSITIONS: Final = ("Blink", "Breathe", "TransitOnce")
 EVENT_TYPES: Final = frozenset({"TextToSpeechComplete"})
 
