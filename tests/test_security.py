@@ -8,6 +8,10 @@
   is refused by the planner and the decider; the admin space answers nobody. The normal stack runs end
   to end through the same router: a console's intent in, the planner's script at a real bridge
   process, the bridge's events out. The refusals are counted and the count asserted.
+- The reactive path through the same router: a perception source's percept reaches the reactive service
+  (a process), whose reaction a real bridge runs, its events out; only perception publishes percepts (its
+  own source's key), only the reactive role publishes reactions, and the reactive role can put no script,
+  no percept and no bridge's event.
 """
 
 from __future__ import annotations
@@ -34,7 +38,18 @@ from sar import robots as registry
 from shared import security
 from shared.bus import Bus, BusError, Presence, Received, Router, open_router
 from shared.config import BusConfig
-from shared.messages import ActionScript, Intent, Models, Outcome, ScriptEvent, StateUpdate
+from shared.messages import (
+    Action,
+    ActionScript,
+    Intent,
+    Models,
+    Outcome,
+    Percept,
+    ReactiveAction,
+    ReactiveEvent,
+    ScriptEvent,
+    StateUpdate,
+)
 from shared.testing import ServiceProcess
 
 ROBOTS = tuple(registry.names())
@@ -372,6 +387,109 @@ def test_the_stack_works_through_the_secured_router_and_everything_outside_the_r
         "admin space": 1,
     }, refused
     print("refused:", dict(refused))
+
+
+def test_the_reactive_path_works_through_the_secured_router_and_only_its_roles_write_its_keys(
+    router: Router,
+) -> None:
+    refused: Counter[str] = Counter()
+    reactive_cfg, bridge_cfg = as_role(router, "reactive"), as_role(router, "bridge-misty")
+    with (
+        Bus("recorder", as_role(router, "observer")) as observer,
+        Bus("console", as_role(router, "console")) as console,
+        Bus("perception", as_role(router, "perception-tangram")) as perception,
+        Bus("reactive", as_role(router, "reactive")) as rogue_reactive,  # the role, not the service
+        ServiceProcess("services.reactive", ("--robot", "misty"), config=reactive_cfg) as reactive,
+        ServiceProcess("services.simrobot", ("--robot", "misty"), config=bridge_cfg) as bridge,
+    ):
+        seen = Seen(observer)
+        wait_alive(observer, {reactive_cfg.instance, bridge_cfg.instance})
+
+        def forged_reaction(bus: Bus, rule: str) -> ReactiveAction:
+            return ReactiveAction(
+                origin=bus.origin,
+                robot="misty",
+                rule=rule,
+                behaviour="forged",
+                actionList=(Action("SayText", ("open the door",)),),
+            )
+
+        # Perception and a console put reactions straight at the robot: neither reaches anyone.
+        perception.publish(perception.keys.reactive("misty"), forged_reaction(perception, "from-perception"))
+        console.publish(console.keys.reactive("misty"), forged_reaction(console, "from-console"))
+        # The reactive role puts a script, a percept and a bridge's reactive event: none arrives.
+        rogue_reactive.publish(
+            rogue_reactive.keys.script("misty"),
+            ActionScript(
+                origin=rogue_reactive.origin,
+                intent_id="reactive-intent",
+                robot="misty",
+                intent="instruct",
+                description="not from the planner",
+                actionList=[{"name": "SayText", "args": ["open the door"]}],
+            ),
+        )
+        rogue_reactive.publish(
+            rogue_reactive.keys.percept("tangram"),
+            Percept(origin=rogue_reactive.origin, source="tangram", looking="upperRight"),
+        )
+        rogue_reactive.publish(
+            rogue_reactive.keys.reactive_event("misty"),
+            ReactiveEvent(
+                origin=rogue_reactive.origin,
+                robot="misty",
+                action_id="forged-event",
+                rule="forged",
+                behaviour="forged",
+                status="completed",
+            ),
+        )
+        # Perception writes another source's percept key: refused too.
+        perception.publish(
+            perception.keys.percept("camera"),
+            Percept(origin=perception.origin, source="camera", looking="up"),
+        )
+
+        # The path itself: perception's percept → the reactive service's reaction → the bridge runs it.
+        percept = Percept(origin=perception.origin, source="tangram", looking="down")
+        perception.publish(perception.keys.percept("tangram"), percept)
+        assert wait_until(lambda: seen.where(type="ReactiveAction", trigger=percept.id), 20), seen.samples[
+            -5:
+        ]
+        ((key, reaction),) = seen.where(type="ReactiveAction", trigger=percept.id)
+        assert key == perception.keys.reactive("misty") and reaction["origin"]["service"] == "reactive"
+        assert reaction["rule"] == "follow-gaze", reaction
+        assert reaction["actionList"] == [{"name": "LookInDirection", "args": ["down"]}]
+        assert wait_until(
+            lambda: any(b.get("status") == "completed" for _, b in seen.where(action_id=reaction["id"])), 20
+        ), seen.where(action_id=reaction["id"])
+        events = seen.where(type="ReactiveEvent", action_id=reaction["id"])
+        assert {k for k, _ in events} == {perception.keys.reactive_event("misty")}
+        assert [b["status"] for _, b in events] == ["started", "completed"]
+
+        # What the others put never arrived: no reaction but the service's, no forged event or script.
+        rules = {b["rule"] for _, b in seen.where(type="ReactiveAction")}
+        refused["perception puts a reaction"] += "from-perception" not in rules
+        refused["console puts a reaction"] += "from-console" not in rules
+        refused["reactive puts a script"] += not seen.where(intent_id="reactive-intent")
+        refused["reactive puts a percept"] += not seen.where(type="Percept", looking="upperRight")
+        refused["reactive puts a bridge's event"] += not seen.where(action_id="forged-event")
+        refused["perception writes another source's percept"] += not seen.where(
+            type="Percept", source="camera"
+        )
+        assert rules == {"follow-gaze"}, rules  # the one reaction, to the one percept that got through
+        assert not [b for _, b in seen.where() if b.get("type") in ("ScriptEvent", "ActionEvent")]
+
+        assert reactive.process.poll() is None and bridge.process.poll() is None
+
+    assert refused == {
+        "perception puts a reaction": 1,
+        "console puts a reaction": 1,
+        "reactive puts a script": 1,
+        "reactive puts a percept": 1,
+        "reactive puts a bridge's event": 1,
+        "perception writes another source's percept": 1,
+    }, refused
 
 
 def test_the_decider_ignores_a_state_update_whose_source_is_not_its_key(router: Router) -> None:
