@@ -8,6 +8,7 @@
 #   sar secure init                  # once: CA, router certificate, role users and passwords in .sar/secure
 #   docker compose up --build        # then: docker compose logs -f trace
 #   SAR_NAMESPACE=room2 docker compose -p room2 up
+#   SAR_DOMAIN=tea docker compose up # the tea task (hddl/domains.toml) instead of tangram, as `sar up --domain tea`
 #
 # Each service sees only its own role's file (/run/secrets/<role>.json5, its SAR_ZENOH_CONFIG); the
 # router sees the certificate, its key and the users. The files are 0600: the services run as uid 10001,
@@ -62,7 +63,7 @@ services:
 
   planner:
     <<: *sar
-    command: ["python", "-m", "services.planner"]
+    command: ["python", "-m", "services.planner", "--domain", "${SAR_DOMAIN:-tangram}"]
     environment: { <<: *env, SAR_INSTANCE: planner, SAR_ZENOH_CONFIG: /run/secrets/planner.json5 }
     secrets: [planner.json5]
 
@@ -115,7 +116,7 @@ services:
 
   decider:
     <<: *sar
-    command: ["python", "-m", "services.decider"]
+    command: ["python", "-m", "services.decider", "--domain", "${SAR_DOMAIN:-tangram}"]
     environment: { <<: *env, SAR_INSTANCE: decider, SAR_ZENOH_CONFIG: /run/secrets/decider.json5 }
     secrets: [decider.json5]
     depends_on:
@@ -138,9 +139,13 @@ services:
 
   perception:
     <<: *sar
-    command: ["python", "-m", "services.perception", "--seed", "1", "--repeat"]
-    environment: { <<: *env, SAR_INSTANCE: perception, SAR_ZENOH_CONFIG: /run/secrets/perception-tangram.json5 }
-    secrets: [perception-tangram.json5]
+    # The task's simulated user writes state/<domain>, as its role perception-<domain>.
+    command: ["python", "-m", "services.perception", "--domain", "${SAR_DOMAIN:-tangram}", "--seed", "1", "--repeat"]
+    environment:
+      <<: *env
+      SAR_INSTANCE: perception
+      SAR_ZENOH_CONFIG: "/run/secrets/perception-${SAR_DOMAIN:-tangram}.json5"
+    secrets: ["perception-${SAR_DOMAIN:-tangram}.json5"]
     depends_on:
       router: { condition: service_started }
       decider: { condition: service_started }
@@ -160,4 +165,5 @@ secrets:
   decider.json5: { file: "${SAR_SECURE:-./.sar/secure}/roles/decider.json5" }
   reactive.json5: { file: "${SAR_SECURE:-./.sar/secure}/roles/reactive.json5" }
   perception-tangram.json5: { file: "${SAR_SECURE:-./.sar/secure}/roles/perception-tangram.json5" }
+  perception-tea.json5: { file: "${SAR_SECURE:-./.sar/secure}/roles/perception-tea.json5" }
 

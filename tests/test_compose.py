@@ -3,7 +3,9 @@
 - The compose-spec JSON schema (bundled in check-jsonschema) catches unknown keys; compose-go's own
   ``docker-compose config`` catches references to undefined services, and gives the file normalised.
 - Each compose service runs the same module, with the same arguments and the same ``SAR_*`` environment,
-  as ``sar up`` starts outside containers (``sar.commands.up.services`` and ``child_env``).
+  as ``sar up`` starts outside containers (``sar.commands.up.services`` and ``child_env``), for every task
+  domain of ``hddl/domains.toml``: ``SAR_DOMAIN=<domain> docker compose up`` is ``sar up --domain
+  <domain>``, and without ``SAR_DOMAIN`` it is the default domain.
 - Each service is its role's user (``up.role_of``), and sees that role's file only, as a compose secret.
 - The router's config is what ``sar secure router-config`` makes (TLS only, usrpwd, the role policy, no
   admin space); it loads in the Zenoh wheel, routes between two role clients and refuses an anonymous
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
+import os
 import re
 import shutil
 import socket
@@ -30,6 +33,7 @@ import zenoh
 
 from sar import robots as registry
 from sar.commands import up
+from services.planner.behaviour.models import domain_names
 from shared import security
 from shared.bus import Bus, BusError, Received
 from shared.config import BusConfig
@@ -47,16 +51,38 @@ IN_CONTAINER = BusConfig(mode="client", connect=("tls/router:7447",), multicast=
 SECRETS = Path("/run/secrets")  # where compose mounts a service's secrets
 
 
-def compose_config(path: Path = COMPOSE, *args: str) -> subprocess.CompletedProcess[str]:
+def compose_config(
+    path: Path = COMPOSE, *args: str, domain: str | None = None
+) -> subprocess.CompletedProcess[str]:
+    """``docker-compose config`` of ``path`` with ``SAR_DOMAIN`` set to ``domain`` (None: unset)."""
+    env = {k: v for k, v in os.environ.items() if k != "SAR_DOMAIN"}
+    if domain is not None:
+        env["SAR_DOMAIN"] = domain
     return subprocess.run(
-        [str(COMPOSE_BIN), "-f", str(path), "config", *args], capture_output=True, text=True, timeout=60
+        [str(COMPOSE_BIN), "-f", str(path), "config", *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
     )
 
 
+@pytest.fixture(scope="module", params=[None, *domain_names()], ids=lambda d: f"SAR_DOMAIN={d or ''}")
+def compose_domain(request: pytest.FixtureRequest) -> str | None:
+    """The ``SAR_DOMAIN`` compose.yaml is read with (None: unset)."""
+    return request.param
+
+
 @pytest.fixture(scope="module")
-def normalised() -> dict[str, Any]:
+def domain(compose_domain: str | None) -> str:
+    """The task domain the stack runs: the one named, or the default (the first of hddl/domains.toml)."""
+    return compose_domain or domain_names()[0]
+
+
+@pytest.fixture(scope="module")
+def normalised(compose_domain: str | None) -> dict[str, Any]:
     """compose.yaml as compose-go reads it: anchors merged, variables set, commands as lists."""
-    done = compose_config(COMPOSE, "--format", "json")
+    done = compose_config(COMPOSE, "--format", "json", domain=compose_domain)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout)
 
@@ -107,13 +133,29 @@ def stack(normalised: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return {name: s for name, s in normalised["services"].items() if name != "router"}
 
 
-def test_compose_runs_the_services_sar_up_runs_with_the_same_commands(normalised: dict[str, Any]) -> None:
-    expected = {s.name: list(s.command("python")) for s in up.services(1, Path("/data"), up.CONTAINERS)}
+def test_compose_runs_the_services_sar_up_runs_with_the_same_commands(
+    normalised: dict[str, Any], domain: str
+) -> None:
+    expected = {
+        s.name: list(s.command("python")) for s in up.services(1, Path("/data"), up.CONTAINERS, domain)
+    }
     assert {name: s["command"] for name, s in stack(normalised).items()} == expected
 
 
-def test_each_service_gets_the_same_sar_environment_as_under_sar_up(normalised: dict[str, Any]) -> None:
-    for service in up.services(1, Path("/data"), up.CONTAINERS):
+def test_the_task_domain_reaches_the_planner_the_decider_and_the_simulated_user(
+    normalised: dict[str, Any], domain: str
+) -> None:
+    services = stack(normalised)
+    for name in ("planner", "decider", "perception"):
+        command = services[name]["command"]
+        assert command[command.index("--domain") + 1] == domain, name
+    assert services["perception"]["secrets"] == [{"source": f"perception-{domain}.json5"}]
+
+
+def test_each_service_gets_the_same_sar_environment_as_under_sar_up(
+    normalised: dict[str, Any], domain: str
+) -> None:
+    for service in up.services(1, Path("/data"), up.CONTAINERS, domain):
         env = up.child_env(IN_CONTAINER, service, base={}, roles=SECRETS)
         sar_env = {k: v for k, v in env.items() if k.startswith("SAR_")}
         assert stack(normalised)[service.name]["environment"] == sar_env, service.name
@@ -133,15 +175,15 @@ def test_every_service_is_a_restarting_tls_client_of_the_router(normalised: dict
         assert (service["image"], service["build"]["dockerfile"]) == ("sar:latest", "Dockerfile"), name
 
 
-def test_each_service_sees_its_own_role_file_only(normalised: dict[str, Any]) -> None:
+def test_each_service_sees_its_own_role_file_only(normalised: dict[str, Any], domain: str) -> None:
     services = stack(normalised)
-    for service in up.services(1, Path("/data"), up.CONTAINERS):
+    for service in up.services(1, Path("/data"), up.CONTAINERS, domain):
         role = up.role_of(service)
         mounted = [s["source"] for s in services[service.name].get("secrets", [])]
         assert mounted == ([f"{role}.json5"] if role else []), service.name
         if role:
             assert services[service.name]["environment"]["SAR_ZENOH_CONFIG"] == str(SECRETS / f"{role}.json5")
-    for role in {up.role_of(s) for s in up.services(1, Path("/data"), up.CONTAINERS)} - {None}:
+    for role in {up.role_of(s) for s in up.services(1, Path("/data"), up.CONTAINERS, domain)} - {None}:
         secret = normalised["secrets"][f"{role}.json5"]
         assert secret["file"].endswith(f".sar/secure/roles/{role}.json5"), secret
     router = normalised["services"]["router"]
