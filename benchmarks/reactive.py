@@ -14,18 +14,23 @@ whether reactions ever delay a planned script's actions.
    user's percepts at 10 Hz (plus an idle-motion and a gaze-following burst before each script, so that a
    script starts while a reaction runs). For every script action, the lateness of its command (robot took
    it − its due time on the script's clock) is compared between the two runs: the difference is what the
-   reactions added. Counted: actions delayed beyond 1 ms, beyond ``BOUND_MS``; the largest added delay.
+   reactions added. Counted: actions delayed beyond 1 ms, beyond ``BOUND_MS``; the largest added delay;
+   the script's commands sent while a reaction's command was on its way. Once per policy of the arbiter
+   (``--policies``: ``its-parts``, ``every-part``), each its own session in this one run, on the same
+   scripts and seed, beside one control session without reactions; the robots' simulators each a process
+   of its own (``--simulators``).
 
 Durations (Pause, speech, motion) run at ``--scale`` of real time; latencies are wall time. Writes
-``benchmarks/results/reactive.md``.
+``benchmarks/results/reactive.md`` (``--only-scripts``: part 3 only, printed, nothing written).
 
-    .venv/bin/python benchmarks/reactive.py [--percepts 400] [--scripts 24] [--scale 0.25]
+    .venv/bin/python benchmarks/reactive.py [--percepts 400] [--scripts 24] [--scale 0.25] [--robots misty]
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import random
 import statistics
 import sys
@@ -48,6 +53,7 @@ from services.perception.signals import Signals  # noqa: E402
 from services.reactive.core import Reactions  # noqa: E402
 from services.reactive.rules import load_rules  # noqa: E402
 from shared.bus import Bus, Received  # noqa: E402
+from shared.compare.harness import simulator_processes  # noqa: E402
 from shared.messages import (  # noqa: E402
     Action,
     ActionEvent,
@@ -205,7 +211,12 @@ def session_scripts(count: int, seed: int) -> list[ActionScript]:
 
 
 async def run_session(
-    entry: RobotEntry, scripts: list[ActionScript], scale: float, holds: ScriptHolds | None, seed: int
+    entry: RobotEntry,
+    scripts: list[ActionScript],
+    scale: float,
+    holds: ScriptHolds | None,
+    seed: int,
+    simulators: str = "processes",
 ) -> dict[str, Any]:
     """Two robots of one kind side by side on one loop, given each script at the same moment, one after
     another (each once both have ended, and a gap); the second has the reactive layer beside its runner,
@@ -217,7 +228,11 @@ async def run_session(
     async with AsyncExitStack() as stack:
         runners, arbiter = [], None
         for k, log in enumerate(logs):
-            driver = await registry.simulated(entry).open(stack, scale, None, lambda _: None)
+            robot = registry.simulated(entry)
+            url = None
+            if simulators == "processes":  # each robot's simulator a process of its own, as a robot is
+                url = stack.enter_context(simulator_processes([robot], scale))[entry.name]
+            driver = await robot.open(stack, scale, url, lambda _: None)
             emit = (lambda into: lambda e: into.append((loop.time(), e)))(log)
             if k == 1 and holds is not None:
                 arbiter = Arbiter(
@@ -393,16 +408,21 @@ def at_start(scripts: list[ActionScript]) -> set[tuple[str, int]]:
 
 
 def compare(
-    entry: RobotEntry, scripts: list[ActionScript], scale: float, seed: int, policies: list[ScriptHolds]
+    entry: RobotEntry,
+    scripts: list[ActionScript],
+    scale: float,
+    seed: int,
+    policies: list[ScriptHolds],
+    simulators: str = "processes",
 ) -> list[dict[str, Any]]:
     """What reactions add (a robot with them beside one without) under each policy, and what a pair
     without any differs by; the sessions one after another in this process, on the same scripts and seed."""
-    control = asyncio.run(run_session(entry, scripts, scale, None, seed))
+    control = asyncio.run(run_session(entry, scripts, scale, None, seed, simulators))
     c1, c2 = lateness(control["alone"], scripts), lateness(control["beside"], scripts)
     noise = [1000 * (c2[k] - c1[k]) for k in c1.keys() & c2.keys()]
     rows = []
     for holds in policies:
-        test = asyncio.run(run_session(entry, scripts, scale, holds, seed))
+        test = asyncio.run(run_session(entry, scripts, scale, holds, seed, simulators))
         rows.append({"policy": holds, **_effect(entry, scripts, test, noise)})
     return rows
 
@@ -457,6 +477,12 @@ def main(argv: list[str] | None = None) -> int:
         "--robots", default="", help="comma-separated robot names (default: every simulated one)"
     )
     parser.add_argument("--only-scripts", action="store_true", help="skip the latency and load parts")
+    parser.add_argument(
+        "--simulators",
+        choices=("processes", "in-process"),
+        default="processes",
+        help="each robot's simulator a process of its own, or on the benchmark's loop (%(default)s)",
+    )
     args = parser.parse_args(argv)
     header = machine()
     scripts = session_scripts(args.scripts, args.seed)
@@ -465,13 +491,17 @@ def main(argv: list[str] | None = None) -> int:
     entries = [e for e in registry.robots() if e.simulated and (not wanted or e.name in wanted)]
     if args.only_scripts:  # a quick look, nothing written
         for entry in entries:
-            for row in compare(entry, scripts, args.scale, args.seed, policies):
+            for row in compare(entry, scripts, args.scale, args.seed, policies, args.simulators):
                 print({k: v for k, v in row.items() if k != "counts"}, row["counts"])
         return 0
     lat = latency(args.percepts, args.gap_ms)
     rate, per = state_machine()
     submit_us, turn_us = asyncio.run(_arbiter_cost(5000))
-    rows = [row for entry in entries for row in compare(entry, scripts, args.scale, args.seed, policies)]
+    rows = [
+        row
+        for entry in entries
+        for row in compare(entry, scripts, args.scale, args.seed, policies, args.simulators)
+    ]
     sent, received = lat["sent"], lat["received"]
     lines = [
         "# The reactive layer: percept to reaction, the state machine, scripts beside reactions",
@@ -502,33 +532,40 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "## Script actions delayed by reactions",
         "",
-        f"{len(scripts)} planned behaviours (a seeded sample of the tangram census), each after the last ended, "
-        f"durations at scale {args.scale:g}; on a robot alone and on one with the default rules fed by the simulated user "
-        "at 10 Hz and a burst of four reactions (idle motion, a gaze look, a spoken backchannel, an eye "
-        "change) just before each script. Lateness: the robot took the command − its due time on the "
-        "script's clock (speech excluded: it waits for speech by design). Added: with reactions − alone, "
-        "per action. The two robots run side by side on one event loop, each its own simulator, given each "
-        "script at the same moment, so that the machine's noise falls on both; a second pair, neither with "
-        "reactions, shows what that noise is (alone vs alone: the largest difference either way, and how "
-        "many differ beyond the bound). 'Due at start': the "
-        "actions due as the script starts, which meet the reactions' commands still in flight. "
-        f"Bound: {BOUND_MS:g} ms.",
+        f"{len(scripts)} planned behaviours (a seeded sample of the tangram census, seed {args.seed}), each after "
+        f"the last ended, durations at scale {args.scale:g}; on a robot alone and on one with the default rules "
+        "fed by the simulated user at 10 Hz and a burst of four reactions (idle motion, a gaze look, a spoken "
+        "backchannel, a blink) just before each script. Lateness: the robot took the command − its due time "
+        "on the script's clock (speech excluded: it waits for speech by design). Added: with reactions − "
+        "alone, per action. The two robots run side by side on one event loop (their simulators "
+        f"{'each a process of its own' if args.simulators == 'processes' else 'on the same loop'}), given each "
+        "script at the same moment, so that the machine's noise falls on both; a pair neither with reactions "
+        "shows what that noise is (alone vs alone: the largest difference either way, and how many differ "
+        "beyond the bound). Each policy of the arbiter (`script_holds`) is its own session, one after another "
+        "in this run, on the same scripts and seed: `its-parts`, a script holds the parts its actions use "
+        "(reactions on the others go on); `every-part`, a script holds every part while it runs. 'Due at "
+        "start': the actions due as the script starts, which meet the reactions' commands still in flight. "
+        "'Behind a reaction': the script's commands sent while a reaction's command was on its way to the "
+        f"robot (sent, not yet taken). Bound: {BOUND_MS:g} ms.",
         "",
-        "| robot | actions | lateness alone p50 ms | with reactions p50 ms | with reactions max ms | "
+        "| robot | policy | actions | lateness alone p50 ms | with reactions p50 ms | with reactions max ms | "
         "added p50 / p99 ms | added max ms (due at start / later) | added > 1 ms | added > bound | "
-        "alone vs alone: p50, max ms, > bound | reactions taken | run | dropped | held | "
-        "preempted by a script | speech stopped |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "alone vs alone: p50, max ms, > bound | commands behind a reaction | reactions taken | run | dropped | "
+        "held | preempted by a script | speech stopped |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         c = r["counts"]
         lines.append(
-            f"| {r['robot']} | {r['actions']} | {r['alone_p50']:.2f} | {r['beside_p50']:.2f} | "
+            f"| {r['robot']} | {r['policy']} | {r['actions']} | {r['alone_p50']:.2f} | {r['beside_p50']:.2f} | "
             f"{r['beside_max']:.2f} | {r['added_p50']:.2f} / {r['added_p99']:.2f} | {r['added_max']:.2f} "
             f"({r['added_max_first']:.2f} / {r['added_max_later']:.2f}) | {r['over_1ms']} | "
-            f"{r['over_bound']} | {r['noise_p50']:.2f}, {r['noise_max']:.2f}, {r['noise_over_bound']} | {c.received} | {c.started} | {c.dropped} | {c.held} | "
-            f"{r['preempted_by_script']} | {c.speech_stops} |"
+            f"{r['over_bound']} | {r['noise_p50']:.2f}, {r['noise_max']:.2f}, {r['noise_over_bound']} | "
+            f"{r['behind_reaction']} of {r['script_sent']} | {c.received} | {c.started} | {c.dropped} | "
+            f"{c.held} | {r['preempted_by_script']} | {c.speech_stops} |"
         )
+    load_end = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    lines += ["", f"Load average at the end: {load_end}."]
     lines += [
         "",
         "Both runs share the machine's noise, so an added delay of a few tenths of a millisecond either way is "
