@@ -11,10 +11,15 @@ points with its head uses its head).
 
 The policy
 ----------
-- **A script owns its parts from its start to its end.** When a script starts, it reserves every part
-  its ``actionList`` uses; a reaction running on one of them is stopped at once (``preempted``, ``by`` the
-  script; if it was speaking, its speech is stopped before the script's first speech goes out, while
-  the script's other parts go on at once) and sends nothing more. Reactions on the parts the script leaves alone go on (a blink while the robot speaks).
+- **A script owns every part of the robot from its start to its end** (``script_holds = "every-part"``,
+  the default). When a script starts, it reserves the parts; a reaction running on one of them is
+  stopped at once (``preempted``, ``by`` the script; if it was speaking, its speech is stopped before the
+  script's first speech goes out, while the script's other parts go on at once) and sends nothing more.
+  So no reactive command goes to the robot while a script runs, and none shares the robot's client or
+  the bridge's loop with the script's commands. The other policy, ``"its-parts"``, reserves only the
+  parts the script's ``actionList`` uses, and reactions on the others go on (a blink while the robot
+  speaks); ``benchmarks/reactive.py`` measures both, and ``docs/reactive.md`` says why the default is
+  the default.
 - **A reaction that needs a reserved part** is dropped (``when_busy = "drop"``: ``dropped``, reason part
   busy) or held (``"hold"``: ``held``; the newest of its rule is kept, an older one ``dropped`` as
   superseded). When the script ends, the held reactions whose parts are free run (``started``), oldest
@@ -26,7 +31,8 @@ The policy
 - **The bound.** The runner never waits for a reaction: a script's commands go out at their due times
   whatever runs, and only its first speech may wait, for ``stop_speech``, when a reaction was speaking.
   What is left is the robot's own: a reaction's command still in flight when the script's goes out
-  (one per part at most). ``benchmarks/reactive.py`` measures what reactions add, action by action,
+  (one per part at most), and the second half of a blink a script stopped (``carried_through``: the
+  eyes open again). ``benchmarks/reactive.py`` measures what reactions add, action by action,
   against the same scripts run alone (``docs/reactive.md`` states the bound from it).
 
 Every reactive action the arbiter took gets exactly one final event: ``completed``, ``dropped``,
@@ -58,6 +64,7 @@ log = logs.get_logger("reactive_arbiter")
 
 QUIET_AFTER_CANCEL_S: Final = 2.0
 ScriptHolds = Literal["its-parts", "every-part"]
+SCRIPT_HOLDS: Final[ScriptHolds] = "every-part"  # the default: measured in benchmarks/reactive.py
 ACTION_TIMEOUT_S: Final = 10.0  # a reaction is a few short moves: this is far beyond any of them
 
 
@@ -101,7 +108,7 @@ class Arbiter:
         clock: Clock | None = None,
         ontology: onto.Ontology | None = None,
         quiet_s: float = QUIET_AFTER_CANCEL_S,
-        script_holds: ScriptHolds = "its-parts",
+        script_holds: ScriptHolds = SCRIPT_HOLDS,
     ) -> None:
         self.driver, self.robot, self.origin, self.emit = driver, robot, origin, emit
         self.clock: Clock = clock or LoopClock()

@@ -20,6 +20,7 @@ from services.reactive.rules import RULES_FILE, RulesError, load_rules, parse_ru
 from shared import ontology as onto
 from shared.messages import (
     Action,
+    ActionScript,
     Cancel,
     Face,
     MessageError,
@@ -29,7 +30,7 @@ from shared.messages import (
     decode,
     encode,
 )
-from shared.reactive_arbiter import Arbiter
+from shared.reactive_arbiter import SCRIPT_HOLDS, Arbiter, ScriptHolds
 from shared.script_runner import ManualClock, ScriptRunner
 from tests.test_script_runner import LOOK, ORIGIN, FakeDriver, pause, say, script
 
@@ -260,7 +261,7 @@ def reactive(
 class Stage:
     """A runner and an arbiter on one fake robot and a manual clock, as a bridge puts them together."""
 
-    def __init__(self) -> None:
+    def __init__(self, holds: ScriptHolds | None = None) -> None:
         self.clock = ManualClock()
         self.driver = FakeDriver(self.clock)
         self.reactive: list[tuple[float, ReactiveEvent]] = []
@@ -271,6 +272,7 @@ class Stage:
             origin=ORIGIN,
             clock=self.clock,
             emit=lambda e: self.reactive.append((round(self.clock.time(), 3), e)),
+            **({"script_holds": holds} if holds else {}),
         )
         self.runner = ScriptRunner(
             self.driver,
@@ -292,9 +294,11 @@ class Stage:
         return all(sum(e.status in FINAL for _, e in self.reactive if e.action_id == i) == 1 for i in ids)
 
 
-def stage(test: Callable[[Stage], Coroutine[Any, Any, None]]) -> Stage:
+def stage(test: Callable[[Stage], Coroutine[Any, Any, None]], holds: ScriptHolds | None = None) -> Stage:
+    """``test`` on a :class:`Stage` whose arbiter has the policy ``holds`` (None: the default)."""
+
     async def main() -> Stage:
-        s = Stage()
+        s = Stage(holds)
         worker = asyncio.create_task(s.runner.run())
         try:
             await test(s)
@@ -343,26 +347,51 @@ def test_a_script_takes_the_head_from_a_reaction_at_once_and_its_first_action_is
     ]
 
 
-def test_while_a_script_has_a_part_reactions_on_it_are_dropped_or_held_and_resume_after() -> None:
+def _script_beside_reactions(holds: ScriptHolds | None) -> tuple[Stage, ActionScript, list[ReactiveAction]]:
     planned = script(LOOK, pause(1000))
-    dropped, held, eyes = (
+    reactions = [
         reactive(LOOK),
         reactive(LOOK, when_busy="hold", hold_ms=3000, rule="meet-gaze"),
-        reactive(Action("SetEyes", ("happy",)), rule="blink"),
-    )
+        reactive(Action("SetEyes", ("happy",)), rule="eyes"),
+        reactive(Action("Blink", ()), rule="idle-blink", when_busy="hold", hold_ms=3000),
+    ]
 
     async def body(s: Stage) -> None:
         s.runner.submit(planned)
         await s.clock.advance(0.2)
-        for action in (dropped, held, eyes):
+        for action in reactions:
             s.arbiter.submit(action)
         await s.clock.advance(3)
 
-    s = stage(body)
+    return stage(body, holds), planned, reactions
+
+
+def test_by_default_a_script_holds_every_part_while_it_runs_and_reactions_resume_after() -> None:
+    assert SCRIPT_HOLDS == "every-part"
+    s, planned, (dropped, held, eyes, blink) = _script_beside_reactions(None)
     assert s.statuses(dropped) == [(0.2, "dropped")]
     assert s.event(dropped, "dropped").reason == f"part busy: head ({planned.id}) used by a script"
     assert s.statuses(held) == [(0.2, "held"), (1.0, "started"), (1.5, "completed")]  # once the script ends
-    assert s.statuses(eyes) == [(0.2, "started"), (0.2, "completed")]  # eyes: a part the script leaves alone
+    # the eyes, which this script leaves alone, are the script's too while it runs: no reactive command
+    # goes to the robot between a script's start and its end
+    assert s.statuses(eyes) == [(0.2, "dropped")]
+    assert s.event(eyes, "dropped").reason == f"part busy: eyes ({planned.id}) used by a script"
+    assert s.statuses(blink) == [(0.2, "held"), (1.0, "started"), (1.0, "completed")]
+    reactive_calls = [(t, c) for t, c in s.driver.calls if c != "look_in_direction(left)" or t != 0.0]
+    assert all(t >= 1.0 for t, _ in reactive_calls), s.driver.calls
+    assert s.every_reaction_ended_once()
+
+
+def test_with_its_parts_a_script_holds_only_the_parts_it_uses() -> None:
+    s, planned, (dropped, held, eyes, blink) = _script_beside_reactions("its-parts")
+    assert s.statuses(dropped) == [(0.2, "dropped")]
+    assert s.event(dropped, "dropped").reason == f"part busy: head ({planned.id}) used by a script"
+    assert s.statuses(held) == [(0.2, "held"), (1.0, "started"), (1.5, "completed")]  # once the script ends
+    # the eyes, a part the script leaves alone, go on being the reactions': the blink takes them from
+    # the eye change that came just before it, and runs while the script does
+    assert s.statuses(eyes) == [(0.2, "preempted")] and s.event(eyes, "preempted").by == blink.id
+    assert s.statuses(blink) == [(0.2, "started"), (0.2, "completed")]
+    assert (0.2, "blink()") in s.driver.calls
     assert s.every_reaction_ended_once()
 
 
@@ -447,7 +476,7 @@ def test_a_cancel_of_everything_stops_scripts_and_reactions_and_the_robot_stays_
         s.arbiter.submit(later)
         await s.clock.advance(1)
 
-    s = stage(body)
+    s = stage(body, "its-parts")  # so that the blink runs beside the script (the cancel is the same in both)
     assert s.statuses(blink)[-1] == (0.2, "cancelled") and s.event(blink, "cancelled").by == cancel.id
     assert s.statuses(held) == [(0.1, "held"), (0.2, "cancelled")]
     assert s.statuses(soon) == [(1.2, "dropped")]

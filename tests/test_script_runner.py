@@ -38,7 +38,9 @@ class FakeDriver:
 
     def __init__(self, clock: ManualClock, actions: frozenset[str] | None = None) -> None:
         self.clock = clock
-        self.actions = actions or frozenset({"SayText", "PointAt", "LookInDirection", "SetEyes", "TiltHead"})
+        self.actions = actions or frozenset(
+            {"SayText", "PointAt", "LookInDirection", "SetEyes", "TiltHead", "Blink"}
+        )
         self.substitutions: dict[str, Substitution] = {}
         self.calls: list[tuple[float, str]] = []
         self.speaking = 0  # how many utterances play at once: must never exceed 1
@@ -96,6 +98,10 @@ class FakeDriver:
         self._record(f"tilt_head({side},{amount})")
         await self._reply("tilt_head")
         return self._after(MOTION_S, "tilt_head")
+
+    async def blink(self) -> Done:
+        self._record("blink()")
+        return self._after(0, "blink")
 
     async def stop_speech(self) -> None:
         self._record("stop_speech")
