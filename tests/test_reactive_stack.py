@@ -168,7 +168,7 @@ def test_percepts_become_reactions_that_live_beside_a_script_and_stop_with_a_can
         assert len(ends) == len(set(ends))
 
 
-def test_the_simulated_user_alone_makes_the_robot_follow_gaze_backchannel_and_move_when_idle(
+def test_the_simulated_user_alone_makes_the_robot_follow_gaze_backchannel_move_and_blink_when_idle(
     router: RouterProcess,
 ) -> None:
     config = router.client_config("t-reactive-sim", instance="pytest")
@@ -186,9 +186,11 @@ def test_the_simulated_user_alone_makes_the_robot_follow_gaze_backchannel_and_mo
         args = ("--seed", "3", "--rate", "10", "--no-warm-up")
         with run_service("services.perception", *args, config=replace(config, instance="p1")) as perception:
             behaviours = lambda: {e.behaviour for e in watch.of("completed")}  # noqa: E731
-            wanted = {"gaze-following", "backchannel", "idle-motion"}
+            wanted = {"gaze-following", "backchannel", "idle-motion", "blink"}
             assert wait_until(lambda: wanted <= behaviours(), timeout=40), (behaviours(), perception.output())
-        assert all(a.trigger for a, _ in watch.reactions if a.behaviour != "idle-motion")
+        timed = {"idle-motion", "blink"}  # fired by a quiet spell, not by a percept
+        assert all(a.trigger for a, _ in watch.reactions if a.behaviour not in timed)
+        assert {a.actionList for a, _ in watch.reactions if a.behaviour == "blink"} == {(Action("Blink", ()),)}
 
 
 # ---- the same rule on every robot ---------------------------------------------------------------------
