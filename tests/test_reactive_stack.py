@@ -190,7 +190,9 @@ def test_the_simulated_user_alone_makes_the_robot_follow_gaze_backchannel_move_a
             assert wait_until(lambda: wanted <= behaviours(), timeout=40), (behaviours(), perception.output())
         timed = {"idle-motion", "blink"}  # fired by a quiet spell, not by a percept
         assert all(a.trigger for a, _ in watch.reactions if a.behaviour not in timed)
-        assert {a.actionList for a, _ in watch.reactions if a.behaviour == "blink"} == {(Action("Blink", ()),)}
+        assert {a.actionList for a, _ in watch.reactions if a.behaviour == "blink"} == {
+            (Action("Blink", ()),)
+        }
 
 
 # ---- the same rule on every robot ---------------------------------------------------------------------
