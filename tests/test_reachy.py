@@ -490,8 +490,9 @@ def test_the_bridge_over_the_bus(daemon: Daemon) -> None:
             bus.subscribe(bus.keys.event("reachy"), Event, lambda e, _: events.append(e))
             (caps,) = bus.query(bus.keys.capabilities("reachy"), None, Capabilities)
             assert isinstance(caps, Capabilities)
-            assert set(caps.substitutes) == {"PointAt", "SetEyes"}
+            assert set(caps.substitutes) == {"PointAt", "SetEyes", "Blink"}
             assert "antenna" in caps.substitutes["SetEyes"] and "TiltHead" in caps.actions
+            assert "antenna twitch" in caps.substitutes["Blink"]
 
             def status(script_id: str) -> str | None:
                 found = [e.status for e in events if isinstance(e, ScriptEvent) and e.script_id == script_id]
