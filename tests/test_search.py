@@ -19,6 +19,7 @@ from services.planner.io.plan_format import read_ipc
 from services.planner.model import Atom, Domain, Problem, Subtask
 from services.planner.plan import Plan, PlanResult, Status
 from services.planner.search import Planner, enumerate_plans, plan
+from services.planner.state import State
 from services.planner.verify import verify
 from tests.conftest import IPC2020, need
 
@@ -713,3 +714,18 @@ def test_variables_of_the_initial_network_try_the_values_the_goal_names_first():
     assert r.status is Status.SOLVED
     assert actions(r) == ["coat i1 c9", "coat i2 c8", "coat i3 c7"]
     assert r.expansions < 20
+
+
+def test_states_with_the_same_arguments_under_other_predicates_hash_apart():
+    # The cycle cuts and the failure memory take equal hashes for equal states: facts of two
+    # predicates over the same arguments must not cancel out (they did when the predicate's hash was
+    # XORed in per fact: p(a), p(b) and q(a), q(b) hashed the same).
+    state = State()
+    p, q = state.relation("p"), state.relation("q")
+    p.add(("a",))
+    p.add(("b",))
+    with_p = state.hash()
+    state.reset([])
+    q.add(("a",))
+    q.add(("b",))
+    assert state.hash() != with_p

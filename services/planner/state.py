@@ -5,7 +5,9 @@ a mark. Relations are insertion-ordered dicts used as sets, so iterating them is
 not depend on string-hash randomisation): the same call gives the same plan in every process.
 
 Every trail entry also carries a running hash of the state: the XOR of a 64-bit hash of every fact
-toggled since the last reset (Zobrist hashing). Two states on one branch are taken to be the same when
+toggled since the last reset (Zobrist hashing), each fact hashed together with its predicate (XORing
+the predicate's hash in separately cancelled out over an even number of facts, so that ``p(a), p(b)``
+and ``q(a), q(b)`` hashed the same). Two states on one branch are taken to be the same when
 their hashes are; a false match would need a 64-bit collision (odds about 2**-64 per comparison).
 """
 
@@ -56,7 +58,8 @@ class Relation:
             else:
                 bucket[fact] = None
         trail = self.trail
-        trail.append((self.remove, fact, (trail[-1][2] if trail else 0) ^ hash(fact) ^ self.salt))
+        salt = self.salt
+        trail.append((self.remove, fact, (trail[-1][2] if trail else 0) ^ hash((salt, fact))))
 
     def delete(self, fact: Fact) -> None:
         """Make ``fact`` false (recorded on the trail); no-op when it already is."""
@@ -70,7 +73,8 @@ class Relation:
             if not bucket:
                 del ix[fact[pos]]
         trail = self.trail
-        trail.append((self.insert, fact, (trail[-1][2] if trail else 0) ^ hash(fact) ^ self.salt))
+        salt = self.salt
+        trail.append((self.insert, fact, (trail[-1][2] if trail else 0) ^ hash((salt, fact))))
 
     def insert(self, fact: Fact) -> None:
         """Add without recording (for undo and reset)."""
