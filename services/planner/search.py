@@ -26,6 +26,13 @@ which proves there is no plan. A search exhausted after a cut that may lose plan
 cuts, deepening a depth bound round by round (4, 8, 16, ...) until a plan, the deadline, or a round that
 exhausts its space without reaching its bound (a proof again).
 
+The time budget, given a timeout: depth first gets ``DEPTH_FIRST_SHARE`` of it. Most problems it
+solves, it solves in a fraction of that; when it runs out of its share without a plan, greedy
+best-first search (``bestfirst.py``) gets the rest, since depth first that has not found a plan by
+then is usually stuck under an early wrong choice, which best-first search leaves behind. When depth
+first exhausts its space early under unsound cuts, iterative deepening gets the rest instead, as above.
+Without a timeout only depth first runs (the behaviour models are walked either way).
+
 One Planner runs one search at a time: it owns a single mutable state.
 """
 
@@ -38,8 +45,9 @@ from typing import Any
 import msgspec
 
 from services.planner.agenda import run_agenda
+from services.planner.bestfirst import run_bestfirst
 from services.planner.choice import first, protecting, shuffled
-from services.planner.compile import conjuncts
+from services.planner.compile import SearchTimeout, conjuncts
 from services.planner.draws import Draws, Rng
 from services.planner.explain import build_plan
 from services.planner.interleave import run_interleaved
@@ -119,8 +127,16 @@ class Planner:
         if roots is not None:
             found = self._walk(facts, roots, run, rng)
         else:
+            deadline = run.deadline
+            if deadline is not None:  # depth first gets its share; best first the rest (_best_first)
+                run.deadline = start + DEPTH_FIRST_SHARE * (deadline - start)
             found = self._first(facts, tasks, run, goal, params, rng)
-            if found is None and run.pruned and run.deadline is not None and not run.timed_out:
+            if found is None and deadline is not None and run.timed_out:
+                run.timed_out = False
+                run.deadline = deadline
+                found = self._best_first(facts, tasks, run, goal, params, rng)
+            elif found is None and run.pruned and deadline is not None:
+                run.deadline = deadline
                 found = self._deepen(facts, tasks, run, goal, params, rng, max_depth)
         if found is not None:
             return PlanResult(Status.SOLVED, found, "", perf_counter() - start, run.expansions)
@@ -198,6 +214,39 @@ class Planner:
         found = next(plans, None)
         plans.close()  # settles the search's counters
         return found
+
+    def _best_first(
+        self,
+        facts: Iterable[Atom],
+        tasks: Sequence[Subtask] | TaskNetwork,
+        run: Run,
+        goal: Formula | None,
+        params: Sequence[Param],
+        rng: Rng | None,
+    ) -> Plan | None:
+        """After a depth-first search that ran out of its share of the time: greedy best-first search
+        (``bestfirst.py``) until a plan, the deadline or an exhausted space (no proof, see there)."""
+        network, order = self._prepared(tasks)
+        prog = self.program(True)
+        prog.state.reset([(a.predicate, a.args) for a in facts])
+        prog.set_deadline(run.deadline)
+        self._epoch += 1
+        run.bounded = run.pruned = 0
+        goal_test = self._goal(prog, goal) if goal is not None else None
+        method_alts = first if rng is None else shuffled(rng)
+        if goal is not None:
+            method_alts = protecting(method_alts, prog, goal)
+        try:
+            starts = list(self._starts(prog, network, order, params, False, goal))
+        except SearchTimeout:
+            run.timed_out = True
+            return None
+        found = run_bestfirst(prog, starts, run, goal_test, method_alts)
+        try:
+            branch = next(found, None)
+        finally:
+            found.close()
+        return build_plan(*branch, network.listing()) if branch is not None else None
 
     def _deepen(
         self,
@@ -439,6 +488,8 @@ def _network(network: TaskNetwork, roots: list[tuple]) -> tuple:
 
 
 _FIRST_BOUND = 4  # the depth bound of the first round of iterative deepening
+# The share of a timeout the depth-first search gets before best-first search takes over.
+DEPTH_FIRST_SHARE = 0.4
 
 
 def _failure(run: Run, timeout: float | None, max_depth: int | None, seconds: float) -> PlanResult:
