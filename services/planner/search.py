@@ -30,7 +30,9 @@ The time budget, given a timeout: depth first gets ``DEPTH_FIRST_SHARE`` of it. 
 solves, it solves in a fraction of that; when it runs out of its share without a plan, greedy
 best-first search (``bestfirst.py``) gets the rest, since depth first that has not found a plan by
 then is usually stuck under an early wrong choice, which best-first search leaves behind. When depth
-first exhausts its space early under unsound cuts, iterative deepening gets the rest instead, as above.
+first exhausts its space early under unsound cuts, iterative deepening gets the rest instead, as above;
+so does it when best-first search exhausts its space early (on a partial-order network that space is
+the sequenced one, not every plan: PCP p-pcp02 ends there in a second).
 Without a timeout only depth first runs (the behaviour models are walked either way).
 
 One Planner runs one search at a time: it owns a single mutable state.
@@ -135,6 +137,8 @@ class Planner:
                 run.timed_out = False
                 run.deadline = deadline
                 found = self._best_first(facts, tasks, run, goal, params, rng)
+                if found is None and not run.timed_out:  # its space, not every plan, exhausted early
+                    found = self._deepen(facts, tasks, run, goal, params, rng, max_depth)
             elif found is None and run.pruned and deadline is not None:
                 run.deadline = deadline
                 found = self._deepen(facts, tasks, run, goal, params, rng, max_depth)
@@ -489,7 +493,7 @@ def _network(network: TaskNetwork, roots: list[tuple]) -> tuple:
 
 _FIRST_BOUND = 4  # the depth bound of the first round of iterative deepening
 # The share of a timeout the depth-first search gets before best-first search takes over.
-DEPTH_FIRST_SHARE = 0.4
+DEPTH_FIRST_SHARE = 0.8
 
 
 def _failure(run: Run, timeout: float | None, max_depth: int | None, seconds: float) -> PlanResult:
