@@ -81,7 +81,7 @@ vocabularies, plus ``stop_speech`` and ``stop_motion``; for the ontology's actio
 - A driver's calls are sent at most once once they may have reached the robot: one whose answer was
   lost raises :class:`DriverError` (never re-sent; ``shared/robot_http.py`` holds it for HTTP robots).
 - Optionally, ``prepare(actions)`` (not async; it must not block): the runner calls it with a script's
-  ``actionList`` when the script starts, before any action is due, so a driver may ready in the
+  ``actionList`` when it accepts the script, before it starts (it may wait in the queue), so a driver may ready in the
   background what takes the robot long to take (a sound to upload); the actions come when due as ever.
 - Every numeric value sent to the robot goes through the driver's ``limits`` (:class:`shared.robot_limits.Limits`)
   first: nothing out of range reaches a robot.
@@ -422,11 +422,20 @@ class ScriptRunner:
         if self._closed:
             self._emit_script(script, "cancelled", by=SHUTDOWN)
             return
+        self._prepare(script)
         run = self._current
         if run is not None and script.priority > run.script.priority:
             self._interrupt(run, "preempted", script.id)
         self._enqueue(script)
         self._wake.set()
+
+    def _prepare(self, script: ActionScript) -> None:
+        prepare = getattr(self.driver, "prepare", None)
+        if prepare is not None:  # well before anything is due: what the robot may ready in advance
+            try:
+                prepare(script.actionList)
+            except Exception as err:  # a driver's preparation is an optimisation, never the script's end
+                log.error("prepare failed", robot=self.robot, error=_describe(err))
 
     def cancel(self, cancel: Cancel) -> None:
         """Stop the script ``cancel`` names, running or queued; without one, everything (see above)."""
@@ -518,12 +527,6 @@ class ScriptRunner:
     async def _execute(self, run: _Run) -> None:
         if self.parts is not None:  # parts still to be freed for this script: its first command there waits
             run.turns.update(self.parts.script_starts(run.script))
-        prepare = getattr(self.driver, "prepare", None)
-        if prepare is not None:  # before anything is due: what the robot may ready in advance
-            try:
-                prepare(run.script.actionList)
-            except Exception as err:  # a driver's preparation is an optimisation, never the script's end
-                log.error("prepare failed", robot=self.robot, error=_describe(err))
         not_ready = await self._not_ready()
         if not_ready:
             run.failures.append(f"not started: {not_ready}")

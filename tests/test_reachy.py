@@ -398,24 +398,40 @@ def test_a_higher_priority_script_preempts_the_running_one(daemon: Daemon) -> No
     asyncio.run(main())
 
 
-def test_a_move_stopped_on_the_daemon_by_someone_else_is_interrupted(daemon: Daemon) -> None:
+def test_a_move_another_program_starts_on_the_daemon_interrupts_ours_and_is_not_fought(
+    daemon: Daemon,
+) -> None:
+    """Another program's goto takes the robot over (the daemon ignores targets while its own move runs):
+    the look being streamed is interrupted, naming the daemon's move, the rest of the script runs on, and
+    the robot ends where the other program's move took it (toward yaw −17°, antennas 0), not ours."""
+
     async def main() -> None:
         async with running(daemon) as run:
             run.runner.driver.timing = Timing(look=3.0)  # type: ignore[attr-defined]
             s = script(Action("LookInDirection", ("upperLeft",)), Action("SayText", ("Still here.",)))
             run.runner.submit(s)
-            client = run.runner.driver.client  # type: ignore[attr-defined]
             deadline = time.monotonic() + 10
-            while not await client.running():
+            while not [e for e in run.actions(s.id) if e.index == 0 and e.status == "started"]:
                 assert time.monotonic() < deadline, run.events
                 await asyncio.sleep(0.01)
-            moving = await client.running()
-            async with httpx.AsyncClient() as http:  # another program on the robot stops the move
-                await http.post(f"{daemon.url}/api/move/stop", json={"uuid": moving[0]})
+            theirs = {"head_pose": {"x": 0, "y": 0, "z": 0, "roll": 0, "pitch": 0, "yaw": -0.3}}
+            async with httpx.AsyncClient() as http:  # another program on the robot moves it
+                reply = await http.post(
+                    f"{daemon.url}/api/move/goto",
+                    json={**theirs, "antennas": [0, 0], "body_yaw": 0, "duration": 0.3},
+                )
+            uuid = reply.json()["uuid"]
             assert await run.until(s.id) == "interrupted"
             looked = [e for e in run.actions(s.id) if e.index == 0]
-            assert looked[-1].status == "interrupted" and looked[-1].reason == "the move was stopped"
+            assert looked[-1].status == "interrupted"
+            assert looked[-1].reason == f"a move of the daemon's own ({uuid}) took the robot over"
             assert [e.status for e in run.actions(s.id) if e.index == 1][-1] == "completed"
+            client = run.runner.driver.client  # type: ignore[attr-defined]
+            await asyncio.sleep(0.4)  # their move is over (the daemon's goto ends short of its target)
+            theirs_at = await settled(client)
+            assert theirs_at.yaw < -10 and all(abs(a) < 5 for a in theirs_at.antennas), theirs_at
+            await asyncio.sleep(0.3)
+            assert_landed(await client.state(), theirs_at)  # and the bridge sends nothing after it
 
     asyncio.run(main())
 
@@ -510,7 +526,7 @@ def test_the_bridge_over_the_bus(daemon: Daemon) -> None:
 @pytest.mark.serial  # its start-time bounds, in milliseconds, need the cores to themselves
 def test_sar_compare_runs_it_beside_the_others_and_reports_what_it_does_otherwise(tmp_path: Path) -> None:
     """`sar compare` takes every robot of the registry: Reachy Mini's daemon started for it, its substitutes
-    reported as the action itself, its raw calls the daemon's REST calls."""
+    reported as the action itself, its raw calls the daemon's REST calls and the targets streamed."""
     paper = {
         "intent": "instruct",
         "description": "three robots",
@@ -534,7 +550,9 @@ def test_sar_compare_runs_it_beside_the_others_and_reports_what_it_does_otherwis
     assert result["script"]["reachy"] == "finished" and len(result["script"]) >= 3, done.stderr
     tilt, point, _, eyes, say = (a["robots"]["reachy"] for a in result["actions"])
     assert tilt["substitute"] == [] and tilt["events"] == ["started", "completed"]
-    assert tilt["calls"][0]["robot"][0].startswith("POST /api/move/goto")
+    sent = tilt["calls"][0]["robot"]  # the move's first target, then the targets streamed
+    assert sent[0].startswith("POST /api/move/set_target")
+    assert sent[1].startswith("WS /api/move/ws/set_target")
     for substituted, action in ((point, paper["actionList"][1]), (eyes, paper["actionList"][3])):
         assert substituted["substitute"] == [action]
         assert substituted["events"] == ["substituted", "started", "completed"]

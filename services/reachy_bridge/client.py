@@ -1,24 +1,29 @@
-"""Reachy Mini's daemon as the bridge speaks to it: its REST API and its move-event WebSocket (aiohttp).
+"""Reachy Mini's daemon as the bridge speaks to it: its REST API and its move WebSockets (aiohttp).
 
-The daemon (``reachy-mini-daemon``, Pollen Robotics' own; ``docs/robots/reachy-mini.md``) is the robot's
+The daemon (``reachy-mini-daemon``, Pollen Robotics' own; ``docs/robots/reachy.md``) is the robot's
 API, on the robot's computer or the one it is plugged into, and also its simulation (``--mockup-sim``).
-This module speaks only that protocol: no ``reachy_mini`` import.
+This module speaks only that protocol: no ``reachy_mini`` import. Every pose sent is a whole
+:class:`~services.reachy_bridge.mapping.Pose` (head roll, pitch, yaw; body yaw; antennas), every value
+clamped into :data:`LIMITS` first (the daemon checks none of them: it took a 115° pitch and moved the
+head elsewhere) and converted to radians.
 
-- Moves: :meth:`ReachyClient.goto` sends ``POST /api/move/goto`` with a whole :class:`~services.reachy_bridge.mapping.Pose`
-  (head roll, pitch, yaw; body yaw; antennas), every value clamped into :data:`LIMITS` first (the daemon
-  checks none of them: it took a 115° pitch and moved the head elsewhere) and converted to radians. The
-  daemon answers with the move's ``uuid`` at once and runs it in the background; its events, on one
-  WebSocket ``/api/move/ws/updates`` kept connected with backoff, resolve the returned :class:`Move`'s
+- Targets, the way the driver moves the robot: :meth:`ReachyClient.set_target` (``POST
+  /api/move/set_target``) sets a pose at once and answers whether the daemon took it (it ignores targets
+  while one of its own moves runs); :meth:`ReachyClient.stream_target` sends one on the WebSocket
+  ``/api/move/ws/set_target`` (connected on first use, :meth:`open_target_stream`), which answers nothing
+  but a refusal: each refusal's ``detail`` goes to :attr:`ReachyClient.on_target_error`.
+- The daemon's own moves: :meth:`goto` sends ``POST /api/move/goto``; the daemon answers with the move's
+  ``uuid`` at once and runs it in the background; its events, on the WebSocket ``/api/move/ws/updates``
+  kept connected with backoff (the client's event stream), resolve the returned :class:`Move`'s
   ``started`` (``move_started``) and ``done`` (``move_completed``; ``move_cancelled`` →
-  :class:`~shared.script_runner.Interrupted`, ``move_failed`` → :class:`ReachyError`). An event may come
-  before the reply that names its uuid: it is kept until then.
-- The daemon runs one move at a time and *ignores* a goto sent while another runs (it still reports it
-  ``move_completed``), so the caller (the driver) must stop the running move first: :meth:`stop_move`
-  (``POST /api/move/stop``), :meth:`running` (``GET /api/move/running``).
+  :class:`~shared.script_runner.Interrupted`, ``move_failed`` → :class:`ReachyError` with the daemon's
+  ``details``). An event may come before the reply that names its uuid: it is kept until then. Every
+  ``move_started`` also goes to :attr:`ReachyClient.on_move_started` (a move of anyone's: while it runs,
+  the daemon ignores targets). :meth:`stop_move` (``POST /api/move/stop``), :meth:`running` (``GET
+  /api/move/running``).
 - Sound: :meth:`upload_sound` (``POST /api/media/sounds/upload``, multipart), :meth:`play_sound`,
   :meth:`stop_sound` (``POST /api/media/play_sound`` / ``stop_sound``). The daemon has no text-to-speech.
-- State: :meth:`state` (``GET /api/state/full``), the pose the robot reports, in degrees;
-  :meth:`set_target` (``POST /api/move/set_target``) sets a pose at once when no move runs.
+- State: :meth:`state` (``GET /api/state/full``), the pose the robot reports, in degrees.
 
 The lifecycle (the HTTP session, the event WebSocket kept connected and reconnected at once when the
 daemon answers again) is the shared one of ``shared/robot_http.py``: a call that could not be sent
@@ -30,8 +35,9 @@ lost is never sent again (:class:`ReachyAnswerLost`: it may have run); any other
 from __future__ import annotations
 
 import asyncio
+import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Final
 
@@ -71,6 +77,7 @@ LIMITS: Final = Limits(
     }
 )
 MOVE_EVENTS: Final = "/api/move/ws/updates"
+TARGETS: Final = "/api/move/ws/set_target"
 EARLY_KEPT: Final = 64  # events of moves whose uuid is not known yet (a reply still on its way)
 UPLOAD_TIMEOUT: Final = 30.0  # seconds for a sound upload's answer (see upload_sound)
 
@@ -119,6 +126,13 @@ class ReachyClient(RobotHttpClient):
         self.limits = limits
         self._moves: dict[str, Move] = {}
         self._early: dict[str, list[Mapping[str, Any]]] = {}
+        self._targets: aiohttp.ClientWebSocketResponse | None = None
+        self._targets_reader: asyncio.Task[None] | None = None
+        self._targets_opening = asyncio.Lock()
+        self.on_target_error: Callable[[str], None] | None = None
+        """Called with the daemon's ``detail`` of each target it refused on the target stream."""
+        self.on_move_started: Callable[[str], None] | None = None
+        """Called with the uuid of every move the daemon starts (anyone's)."""
 
     @property
     def listening(self) -> asyncio.Event:
@@ -169,6 +183,54 @@ class ReachyClient(RobotHttpClient):
         for event in self._early.pop(uuid, ()):
             self._apply(move, event)
         return move
+
+    async def open_target_stream(self) -> None:
+        """Connect the target stream (WebSocket ``/api/move/ws/set_target``) unless it is; ReachyError
+        naming it if it cannot be."""
+        async with self._targets_opening:
+            if self._targets is not None and not self._targets.closed:
+                return
+            if self._http is None:
+                raise ReachyError(f"WebSocket {TARGETS}: the client is not started")
+            scheme, rest = self.url.split("://", 1)
+            url = f"{'wss' if scheme == 'https' else 'ws'}://{rest}{TARGETS}"
+            try:
+                self._targets = await self._http.ws_connect(
+                    url, heartbeat=10, timeout=aiohttp.ClientWSTimeout(ws_receive=None, ws_close=self.timeout)
+                )
+            except (aiohttp.ClientError, OSError, TimeoutError) as err:
+                raise ReachyError(f"no target stream at {url}: {type(err).__name__}: {err}") from None
+            self._targets_reader = asyncio.ensure_future(self._read_targets(self._targets))
+
+    async def stream_target(self, pose: Pose) -> None:
+        """Send ``pose`` (clamped) on the target stream; nothing is awaited but the sending (the daemon
+        answers a refusal only, to :attr:`on_target_error`). ReachyError if it could not be sent."""
+        await self.open_target_stream()
+        assert self._targets is not None
+        head, antennas, body_yaw = _wire(self.clamp(pose))
+        body = {"target_head_pose": head, "target_antennas": antennas, "target_body_yaw": body_yaw}
+        try:
+            await self._targets.send_str(json.dumps(body))
+        except (aiohttp.ClientError, ConnectionError, RuntimeError) as err:
+            raise ReachyError(f"WebSocket {TARGETS}: {type(err).__name__}: {err} (not sent)") from None
+
+    async def _read_targets(self, ws: aiohttp.ClientWebSocketResponse) -> None:
+        async for message in ws:
+            if message.type != aiohttp.WSMsgType.TEXT:
+                continue
+            try:
+                answer = json.loads(message.data)
+            except ValueError:
+                continue
+            if isinstance(answer, dict) and answer.get("status") == "error" and self.on_target_error:
+                self.on_target_error(str(answer.get("detail") or "no detail"))
+
+    async def close(self) -> None:
+        if self._targets is not None:
+            await self._targets.close()
+        if self._targets_reader is not None:
+            await asyncio.gather(self._targets_reader, return_exceptions=True)
+        await super().close()
 
     async def set_target(self, pose: Pose) -> bool:
         """Set ``pose`` (clamped) at once, ``POST /api/move/set_target``; False if the daemon ignored it
@@ -266,6 +328,8 @@ class ReachyClient(RobotHttpClient):
         if not isinstance(event, dict) or "uuid" not in event:
             return
         uuid = str(event["uuid"])
+        if event.get("type") == "move_started" and self.on_move_started is not None:
+            self.on_move_started(uuid)
         move = self._moves.get(uuid)
         if move is not None:
             self._apply(move, event)

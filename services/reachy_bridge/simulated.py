@@ -2,7 +2,7 @@
 
 Its driver is the bridge's own (``ReachyDriver`` over ``ReachyClient``) against the vendor's daemon in its
 mockup simulation (``simulator/daemon.py``), which serves the robot's real HTTP and WebSocket API; every
-REST call is noted as ``<METHOD> <path> <body>``. The daemon has no time scale of its own: at ``scale``
+REST call is noted as ``<METHOD> <path> <body>``, every target streamed as ``WS <path> <pose>``. The daemon has no time scale of its own: at ``scale``
 the driver sends each move's duration times ``scale`` (the one difference from a robot's commands) and
 waits out a sound's length times ``scale``.
 """
@@ -24,15 +24,19 @@ async def open_driver(
     stack: AsyncExitStack, scale: float, url: str | None, note: Callable[[str], None]
 ) -> Driver:
     """Reachy Mini's driver against the daemon at ``url`` (None: one started here)."""
-    from services.reachy_bridge.client import ReachyClient
+    from services.reachy_bridge.client import TARGETS, ReachyClient
     from services.reachy_bridge.driver import ReachyDriver
-    from services.reachy_bridge.mapping import Timing
+    from services.reachy_bridge.mapping import Pose, Timing
     from services.reachy_bridge.simulator.daemon import Daemon
 
     class NotedClient(ReachyClient):
         async def call(self, method: str, path: str, body: Mapping[str, Any] | None = None, **kw: Any) -> Any:
             note(f"{method} {path} {dict(body or {})}")
             return await super().call(method, path, body, **kw)
+
+        async def stream_target(self, pose: Pose) -> None:
+            note(f"WS {TARGETS} {pose}")
+            await super().stream_target(pose)
 
     if url is None:
         daemon = Daemon()
