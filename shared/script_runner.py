@@ -14,7 +14,9 @@ Timing (``docs/architecture.md``, "Execution on robots"), the same on every robo
   given one script start each action at the same moments.
 - Commands for one part of the robot go out in ``actionList`` order, each once the one before on that part
   was taken (the part is each action's ``channel`` in the ontology: voice, head, arms, eyes), so a robot
-  never receives two head moves in the wrong order; different parts go out side by side.
+  never receives two head moves in the wrong order; different parts go out side by side. On a channel
+  the driver keeps in order itself (its ``keeps_order``), each goes once the one before was handed to
+  the driver, without waiting for the robot's answer.
 - Speech queues: a ``SayText`` that is due while speech is playing waits until that speech ends, then
   speaks (the runner keeps this queue, so a driver is asked to speak only when the robot is silent).
   Actions after it do not wait. Its ``started`` event comes when it is really spoken.
@@ -80,6 +82,9 @@ vocabularies, plus ``stop_speech`` and ``stop_motion``; for the ontology's actio
   fails it (a long phrase is not failed at a fixed 60 s while the robot keeps talking).
 - A driver's calls are sent at most once once they may have reached the robot: one whose answer was
   lost raises :class:`DriverError` (never re-sent; ``shared/robot_http.py`` holds it for HTTP robots).
+- Optionally, ``keeps_order``: the channels (not ``voice``) whose commands the driver itself keeps in
+  the order it was called in, whatever the robot's answers (it composes them into one motion, say): the
+  runner hands it the next command of such a channel without waiting for the robot to take the last.
 - Optionally, ``prepare(actions)`` (not async; it must not block): the runner calls it with a script's
   ``actionList`` when it accepts the script, before it starts (it may wait in the queue), so a driver may ready in the
   background what takes the robot long to take (a sound to upload); the actions come when due as ever.
@@ -397,6 +402,7 @@ class ScriptRunner:
         ontology = ontology or onto.load()
         self._specs = _arg_specs(ontology)
         self._driven = driven(ontology)
+        self._keeps_order = frozenset(getattr(driver, "keeps_order", ())) - {VOICE}
         self._queue: list[_Queued] = []
         self._arrivals = itertools.count()
         self._current: _Run | None = None
@@ -649,7 +655,10 @@ class ScriptRunner:
                 if previous is not None and not previous.done():
                     await asyncio.wait([previous])  # (not `await previous`: a cancel here must not cancel it)
                 try:
-                    done = await self._send(call)
+                    if self._driven[call.name].channel in self._keeps_order:
+                        done = await self._hand_over(call, mine)
+                    else:
+                        done = await self._send(call)
                 except DriverError as err:
                     report.failed(str(err))
                     return
@@ -677,6 +686,18 @@ class ScriptRunner:
             report.emit("interrupted", reason=_describe(errors[0]))
         else:
             report.emit("completed")
+
+    async def _hand_over(self, call: Action, turn: asyncio.Future[None]) -> Done:
+        """Send ``call`` on a channel whose order the driver keeps itself: the channel's next command may
+        go as soon as this one is handed to the driver (its task has begun first), not once the robot
+        took it."""
+        sending = asyncio.ensure_future(self._send(call))
+        _free(turn)
+        try:
+            return await asyncio.shield(sending)
+        except asyncio.CancelledError:
+            sending.cancel()
+            raise
 
     async def _send(self, call: Action) -> Done:
         """Ask the driver to start ``call``; any driver exception becomes a :class:`DriverError`."""

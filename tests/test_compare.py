@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = tuple(r.name for r in simulated())  # every robot of the registry that runs simulated
 # The robots held to the 50 ms (the other robots, to the bound they meet today: see the test).
 WITHIN_50_MS = ("misty", "nao")
-OTHER_ROBOTS_START_BOUND = 0.25
+OTHER_ROBOTS_START_BOUND = 0.15
 ALL_FINISHED = ", ".join(f"{name} finished" for name in ROBOTS)
 SCALE = 0.01
 # The behaviours run at 1/20 of real time: faster squeezes their Pauses (200 ms → 2 ms at 1/100) toward

@@ -220,6 +220,41 @@ def test_a_slow_robot_delays_no_later_action_and_each_part_keeps_its_order() -> 
     assert started == {0: 0.05, 1: 0, 2: 0.1, 3: 0, 4: 0.1}
 
 
+def test_a_driver_that_keeps_a_parts_order_gets_its_next_command_without_waiting_for_the_robot() -> None:
+    """A driver that composes a part's commands in the order it was called (its ``keeps_order``) is
+    handed the next head command at once, not once the robot took the last one; each still reports
+    ``started`` when the robot took it, and the voice still waits for speech to be heard."""
+
+    async def main() -> Bench:
+        b = Bench()
+        b.driver.keeps_order = frozenset({"head", "voice"})  # type: ignore[attr-defined]
+        b.runner = ScriptRunner(
+            b.driver,
+            robot="fake",
+            origin=ORIGIN,
+            emit=lambda e: b.events.append((b.clock.time(), e)),
+            clock=b.clock,
+        )
+        worker = asyncio.create_task(b.runner.run())
+        b.driver.slow["look_in_direction"] = 0.05
+        right = Action("LookInDirection", ("right",))
+        b.runner.submit(script(LOOK, say("a b"), right, say("c"), id="s1"))
+        await b.clock.advance(5)
+        await b.runner.close()
+        await asyncio.wait_for(worker, 2)
+        return b
+
+    b = asyncio.run(main())
+    head = [(t, call) for t, call in b.driver.calls if call.startswith("look")]
+    assert head == [(0, "look_in_direction(left)"), (0, "look_in_direction(right)")]  # in order, at once
+    assert [(t, call) for t, call in b.driver.calls if call.startswith("say")] == [
+        (0, "say_text(a b)"),
+        (0.2, "say_text(c)"),
+    ]
+    started = {i: round(t, 3) for t, i, status in b.actions() if status == "started"}
+    assert started == {0: 0.05, 1: 0, 2: 0.05, 3: 0.2}
+
+
 def test_speech_queues_behind_speech_and_the_rest_goes_on() -> None:
     async def body(b: Bench) -> None:
         b.runner.submit(script(say("a b c"), say("d"), LOOK, id="s1"))

@@ -70,6 +70,7 @@ log = logs.get_logger("reachy_bridge.driver")
 
 LOCAL_HOSTS: Final = frozenset({"127.0.0.1", "localhost", "::1"})
 ACTIONS: Final = frozenset({"SayText", "LookInDirection", "TiltHead"})
+KEEPS_ORDER: Final = frozenset({"head", "arms", "eyes"})
 SUBSTITUTIONS: Final = {
     "PointAt": Substitution(mapping.POINT_DESCRIPTION, mapping.by_own_means),
     "SetEyes": Substitution(mapping.EYES_DESCRIPTION, mapping.by_own_means),
@@ -160,6 +161,12 @@ class ReachyDriver:
     @property
     def substitutions(self) -> Mapping[str, Substitution]:
         return SUBSTITUTIONS
+
+    @property
+    def keeps_order(self) -> frozenset[str]:
+        """The motion channels: each move is composed on the pose of the one asked for before, whatever
+        the daemon's answers, so the runner need not wait for one to start before it asks the next."""
+        return KEEPS_ORDER
 
     async def ready(self) -> None:
         """Return once the move-event stream is up (reconnecting it now if need be) and the target stream

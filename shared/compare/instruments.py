@@ -64,6 +64,11 @@ class RecordingDriver:
             _CURRENT.reset(token)
             self.pending.append(record)
 
+    @property
+    def keeps_order(self) -> frozenset[str]:
+        """The inner driver's optional ``keeps_order`` (see ``shared/script_runner.py``)."""
+        return frozenset(getattr(self.inner, "keeps_order", ()))
+
     def prepare(self, actions: Sequence[Action]) -> None:
         """The inner driver's optional ``prepare`` (see ``shared/script_runner.py``), if it has one."""
         prepare = getattr(self.inner, "prepare", None)
