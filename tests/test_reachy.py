@@ -44,7 +44,7 @@ from shared.messages import (
     Origin,
     ScriptEvent,
 )
-from shared.script_runner import ScriptRunner, driven
+from shared.script_runner import DriverError, ScriptRunner, driven
 from shared.testing import run_service, start_router
 
 ORIGIN = Origin(service="test", instance="t")
@@ -244,7 +244,12 @@ def test_the_simulated_daemon_stays_on_loopback(daemon: Daemon) -> None:
 
 
 def test_each_action_lands_where_it_was_commanded(daemon: Daemon) -> None:
-    """Every action with every argument, one after another: the pose the daemon reports is the command."""
+    """Every action with every argument, one after another: the pose the daemon reports is the command.
+
+    No failure is tolerated: the driver streams each move and sets its last target itself, so the
+    daemon's goto, whose interpolation fails a move at its end when its thread is starved ("time value
+    is out of range [0,1]", docs/robots/reachy.md), is not in the path; a refused target is reported
+    with the daemon's words (the test after the next)."""
 
     async def main() -> None:
         async with driving(daemon) as driver:
@@ -272,12 +277,53 @@ def test_a_target_out_of_range_is_clamped_and_the_clamped_target_is_reached(daem
                 Pose(pitch=38, yaw=-100, body_yaw=-160),
             ):
                 before = sum(client.limits.clamped.values())
-                move = await client.goto(wild, 0.1)
-                await asyncio.wait_for(move.done, 5)
-                assert await client.set_target(wild)  # as the driver ends each move (driver._arrive)
+                assert await client.set_target(wild)  # as the driver sends a move's first and last targets
                 assert sum(client.limits.clamped.values()) > before
-                assert move.sent == client.clamp(wild) != wild
-                assert_landed(await settled(client, target=move.sent), move.sent)
+                sent = client.clamp(wild)
+                assert sent != wild
+                assert_landed(await settled(client, target=sent), sent)
+
+    asyncio.run(main())
+
+
+def test_a_target_the_daemon_refuses_fails_the_move_with_the_daemons_own_words_and_nothing_more_is_sent(
+    daemon: Daemon,
+) -> None:
+    """The daemon answers a target it cannot take on the target stream with an error ``detail``: the
+    move being streamed fails with exactly that, it is not sent again, and the robot stays put."""
+
+    async def main() -> None:
+        async with driving(daemon) as driver:
+            driver.timing = Timing(look=3.0)
+            said: list[str] = []
+            refused = driver.client.on_target_error
+            assert refused is not None
+
+            def note(detail: str) -> None:
+                said.append(detail)
+                refused(detail)
+
+            driver.client.on_target_error = note
+            done = await driver.look_in_direction("left")
+            sent: list[Pose] = []
+            streamed = driver.client.stream_target
+
+            async def counted(pose: Pose) -> None:
+                sent.append(pose)
+                await streamed(pose)
+
+            driver.client.stream_target = counted  # type: ignore[method-assign]
+            await driver.client.open_target_stream()
+            assert driver.client._targets is not None
+            await driver.client._targets.send_str("{not a target")  # what the daemon cannot read
+            with pytest.raises(DriverError) as failed:
+                await asyncio.wait_for(done, 5)
+            assert said and str(failed.value) == f"the daemon refused a target: {said[0]}"
+            stopped_at, streamed_before = await settled(driver.client), len(sent)
+            await asyncio.sleep(0.3)
+            assert len(sent) == streamed_before  # nothing sent after the refusal
+            assert_landed(await driver.client.state(), stopped_at)
+            assert abs(stopped_at.yaw - 30) > 1  # stopped on the way to 30°
 
     asyncio.run(main())
 

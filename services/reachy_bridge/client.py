@@ -12,15 +12,11 @@ head elsewhere) and converted to radians.
   while one of its own moves runs); :meth:`ReachyClient.stream_target` sends one on the WebSocket
   ``/api/move/ws/set_target`` (connected on first use, :meth:`open_target_stream`), which answers nothing
   but a refusal: each refusal's ``detail`` goes to :attr:`ReachyClient.on_target_error`.
-- The daemon's own moves: :meth:`goto` sends ``POST /api/move/goto``; the daemon answers with the move's
-  ``uuid`` at once and runs it in the background; its events, on the WebSocket ``/api/move/ws/updates``
-  kept connected with backoff (the client's event stream), resolve the returned :class:`Move`'s
-  ``started`` (``move_started``) and ``done`` (``move_completed``; ``move_cancelled`` →
-  :class:`~shared.script_runner.Interrupted`, ``move_failed`` → :class:`ReachyError` with the daemon's
-  ``details``). An event may come before the reply that names its uuid: it is kept until then. Every
-  ``move_started`` also goes to :attr:`ReachyClient.on_move_started` (a move of anyone's: while it runs,
-  the daemon ignores targets). :meth:`stop_move` (``POST /api/move/stop``), :meth:`running` (``GET
-  /api/move/running``).
+- The daemon's own moves (someone else's goto, a recorded move): while one runs, the daemon ignores
+  targets. Its move events come on the WebSocket ``/api/move/ws/updates``, kept connected with backoff
+  (the client's event stream); every ``move_started`` goes to :attr:`ReachyClient.on_move_started`.
+  :meth:`running` (``GET /api/move/running``) lists them, :meth:`stop_move` (``POST /api/move/stop``)
+  stops one.
 - Sound: :meth:`upload_sound` (``POST /api/media/sounds/upload``, multipart), :meth:`play_sound`,
   :meth:`stop_sound` (``POST /api/media/play_sound`` / ``stop_sound``). The daemon has no text-to-speech.
 - State: :meth:`state` (``GET /api/state/full``), the pose the robot reports, in degrees.
@@ -38,7 +34,6 @@ import asyncio
 import json
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from typing import Any, Final
 
 import aiohttp
@@ -47,9 +42,8 @@ from services.reachy_bridge.mapping import Pose
 from shared import logs
 from shared.robot_http import AnswerLost, Reply, Retry, RobotCallError, RobotHttpClient
 from shared.robot_limits import Limits, Range
-from shared.script_runner import Interrupted
 
-__all__ = ["LIMITS", "Move", "ReachyAnswerLost", "ReachyClient", "ReachyError", "ReachyUnreachable", "Retry"]
+__all__ = ["LIMITS", "ReachyAnswerLost", "ReachyClient", "ReachyError", "ReachyUnreachable", "Retry"]
 
 log = logs.get_logger("reachy_bridge.client")
 
@@ -78,7 +72,6 @@ LIMITS: Final = Limits(
 )
 MOVE_EVENTS: Final = "/api/move/ws/updates"
 TARGETS: Final = "/api/move/ws/set_target"
-EARLY_KEPT: Final = 64  # events of moves whose uuid is not known yet (a reply still on its way)
 UPLOAD_TIMEOUT: Final = 30.0  # seconds for a sound upload's answer (see upload_sound)
 
 
@@ -92,17 +85,6 @@ class ReachyUnreachable(ReachyError):
 
 class ReachyAnswerLost(ReachyError, AnswerLost):
     """A call reached the daemon (or may have) but its answer was lost: not sent again."""
-
-
-@dataclass(eq=False, slots=True)
-class Move:
-    """One goto: its ``uuid``, the pose sent (clamped, degrees), and the futures its events resolve."""
-
-    uuid: str
-    sent: Pose
-    duration: float
-    started: asyncio.Future[None] = field(default_factory=lambda: asyncio.get_running_loop().create_future())
-    done: asyncio.Future[None] = field(default_factory=lambda: asyncio.get_running_loop().create_future())
 
 
 class ReachyClient(RobotHttpClient):
@@ -124,8 +106,6 @@ class ReachyClient(RobotHttpClient):
     ) -> None:
         super().__init__(url, timeout=timeout, retry=retry)
         self.limits = limits
-        self._moves: dict[str, Move] = {}
-        self._early: dict[str, list[Mapping[str, Any]]] = {}
         self._targets: aiohttp.ClientWebSocketResponse | None = None
         self._targets_reader: asyncio.Task[None] | None = None
         self._targets_opening = asyncio.Lock()
@@ -157,32 +137,6 @@ class ReachyClient(RobotHttpClient):
             body_yaw=body,
             antennas=(lim.clamp("antenna", pose.antennas[0]), lim.clamp("antenna", pose.antennas[1])),
         )
-
-    async def goto(self, pose: Pose, duration: float) -> Move:
-        """Start a move to ``pose`` (clamped) over ``duration`` s; the :class:`Move` its events resolve.
-
-        Needs the event stream (else nobody would know when the move starts or ends)."""
-        await self._wait_listening("POST /api/move/goto")
-        sent = self.clamp(pose)
-        seconds = self.limits.clamp("move.duration", duration)
-        head, antennas, body_yaw = _wire(sent)
-        body = {
-            "head_pose": head,
-            "body_yaw": body_yaw,
-            "antennas": antennas,
-            "duration": seconds,
-            "interpolation": "minjerk",
-        }
-        reply = await self.call("POST", "/api/move/goto", body)
-        uuid = str(reply.get("uuid", "")) if isinstance(reply, dict) else ""
-        if not uuid:
-            raise ReachyError(f"POST /api/move/goto: no uuid in the reply {reply!r}")
-        move = Move(uuid, sent, seconds)
-        move.done.add_done_callback(_retrieve)
-        self._moves[uuid] = move
-        for event in self._early.pop(uuid, ()):
-            self._apply(move, event)
-        return move
 
     async def open_target_stream(self) -> None:
         """Connect the target stream (WebSocket ``/api/move/ws/set_target``) unless it is; ReachyError
@@ -318,49 +272,9 @@ class ReachyClient(RobotHttpClient):
         return _result(method, path, await self.request(method, path, **kwargs))
 
     # ---- events ------------------------------------------------------------------------------------
-    async def _wait_listening(self, call: str) -> None:
-        try:
-            await self.wait_stream(self.timeout)
-        except ReachyError as err:
-            raise ReachyError(f"{call}: {err}") from None
-
     def _deliver(self, event: Any) -> None:
-        if not isinstance(event, dict) or "uuid" not in event:
-            return
-        uuid = str(event["uuid"])
-        if event.get("type") == "move_started" and self.on_move_started is not None:
-            self.on_move_started(uuid)
-        move = self._moves.get(uuid)
-        if move is not None:
-            self._apply(move, event)
-        else:  # its goto's reply is still on its way
-            self._early.setdefault(uuid, []).append(event)
-            while len(self._early) > EARLY_KEPT:
-                self._early.pop(next(iter(self._early)))
-
-    def _apply(self, move: Move, event: Mapping[str, Any]) -> None:
-        kind = str(event.get("type", ""))
-        if kind == "move_started":
-            _settle(move.started)
-            return
-        if kind not in ("move_completed", "move_cancelled", "move_failed"):
-            return
-        self._moves.pop(move.uuid, None)
-        _settle(move.started)  # a move that ends has started, whatever came first
-        if kind == "move_completed":
-            _settle(move.done)
-        elif kind == "move_cancelled":
-            _settle(move.done, Interrupted("the move was stopped"))
-        else:
-            _settle(
-                move.done, ReachyError(f"move {move.uuid} failed: {event.get('details') or 'no details'}")
-            )
-
-    def _on_stream_down(self, why: str) -> None:
-        moves, self._moves = self._moves, {}
-        for move in moves.values():
-            _settle(move.started, ReachyError(why))
-            _settle(move.done, ReachyError(why))
+        if isinstance(event, dict) and event.get("type") == "move_started" and self.on_move_started:
+            self.on_move_started(str(event.get("uuid", "")))
 
 
 def tilt_of(roll: float, pitch: float) -> float:
@@ -400,24 +314,9 @@ def _wire(pose: Pose) -> tuple[dict[str, float], list[float], float]:
     return head, [math.radians(a) for a in pose.antennas], math.radians(pose.body_yaw)
 
 
-def _settle(future: asyncio.Future[None], error: BaseException | None = None) -> None:
-    if future.done():
-        return
-    if error is None:
-        future.set_result(None)
-    else:
-        future.set_exception(error)
-
-
 def _result(method: str, path: str, reply: Reply) -> Any:
     body = reply.json()
     if 200 <= reply.status < 300:
         return body
     detail = body.get("detail") if isinstance(body, dict) else reply.body[:200].decode("utf-8", "replace")
     raise ReachyError(f"{method} {path}: HTTP {reply.status} ({detail or 'no detail'})")
-
-
-def _retrieve(future: asyncio.Future[None]) -> None:
-    # A completion nobody awaits any more (a cancelled script) must not log "exception never retrieved".
-    if not future.cancelled():
-        future.exception()
