@@ -23,11 +23,13 @@ hypervisor took (``/proc/stat``).
   behaviours: p99 6.77 ms against 6.40, max 9.49 against 9.26) in half the time; four began to show
   in the tail (p99 8.08, max 10.64). See the results' notes.
 - ``--limit N``: only the first N behaviours (a quick run; the results file is then not the census's).
+- ``--every K``: only every K-th behaviour of the census (0, K, 2K, …: every intent's behaviours, a
+  K-th of the time; the results file says which were run).
 
 Writes ``benchmarks/results/compare_census.md`` and ``.json`` (per behaviour its largest start difference,
 and the full detail of any over ``--detail-ms``).
 
-    .venv/bin/python benchmarks/compare_census.py [--scale 0.05] [--workers 2] [--limit N]
+    .venv/bin/python benchmarks/compare_census.py [--scale 0.05] [--workers 2] [--limit N] [--every K]
 """
 
 from __future__ import annotations
@@ -153,6 +155,9 @@ def record(i: int, c: Comparison, seen: dict[str, Any], detail_ms: float) -> dic
         "worst": worst,
         "lost": c.lost(),
         "failed": c.failed(),
+        "interrupted": [
+            (a.index, r, o.interrupted) for a in c.actions for r, o in a.robots.items() if o.interrupted
+        ],
         "status": c.script_status,
         "clamps": c.clamps,
         "full_gc": [ms for g, ms in seen["gc"] if g == 2],
@@ -169,8 +174,9 @@ def record(i: int, c: Comparison, seen: dict[str, Any], detail_ms: float) -> dic
 
 async def work(args: argparse.Namespace) -> None:
     """Run this worker's share of the census; one JSON line a behaviour on stdout, then a summary line."""
-    every = list(census_scripts())[: args.limit]
-    mine = [(i, script) for i, (_, _, script) in enumerate(every) if i % args.workers == args.worker]
+    chosen = [(i, script) for i, (_, _, script) in enumerate(list(census_scripts())[: args.limit])]
+    chosen = chosen[:: args.every]
+    mine = [(i, script) for k, (i, script) in enumerate(chosen) if k % args.workers == args.worker]
     watch = Watch()
     out = sys.stdout
 
@@ -214,7 +220,7 @@ def run_workers(
     lines: queue.Queue[tuple[int, str | None]] = queue.Queue()
     runs: dict[str, dict[int, dict[str, Any]]] = {"first": {}, "rerun": {}}
     ends: list[dict[str, Any]] = []
-    total = len(list(census_scripts())[: args.limit])
+    total = len(list(census_scripts())[: args.limit][:: args.every])
     with ExitStack() as stack:
         procs = []
         for k in range(args.workers):
@@ -222,6 +228,7 @@ def run_workers(
             command += ["--scale", repr(args.scale), "--simulators", args.simulators]
             command += ["--detail-ms", repr(args.detail_ms)]
             command += ["--limit", str(args.limit)] if args.limit else []
+            command += ["--every", str(args.every)]
             proc = subprocess.Popen(
                 command, cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
             )
@@ -295,6 +302,7 @@ def report(
     actions = sum(len(r["diffs"]) for r in first.values())
     lost = sum(len(r["lost"]) for r in first.values()) + sum(len(r["lost"]) for r in rerun.values())
     failed = sum(len(r["failed"]) for r in first.values()) + sum(len(r["failed"]) for r in rerun.values())
+    interrupted = [x for r in [*first.values(), *rerun.values()] for x in r.get("interrupted", [])]
     unfinished = sum(
         any(s != "finished" for s in r["status"].values()) for r in [*first.values(), *rerun.values()]
     )
@@ -312,19 +320,24 @@ def report(
         for robot, counts in r.get("instead", {}).items():
             instead.update({(robot, what): k for what, k in counts.items()})
     cpu = sum(e["cpu_s"] for e in ends)
-    scope = "every behaviour of the census" if not args.limit else f"the first {n} behaviours of the census"
+    census = len(list(census_scripts()))
+    scope = "every behaviour of the census" if not args.limit else f"the first {args.limit} behaviours"
+    if args.every > 1:
+        scope = f"every {args.every}th of {scope} (0, {args.every}, {2 * args.every}, …)"
+    scope += f": {n} of {census}"
     command = (
         f"`.venv/bin/python benchmarks/compare_census.py --scale {args.scale:g} --workers {args.workers}"
     )
-    command += f" --simulators {args.simulators}" + (f" --limit {args.limit}" if args.limit else "") + "`"
+    command += f" --simulators {args.simulators}" + (f" --limit {args.limit}" if args.limit else "")
+    command += (f" --every {args.every}" if args.every > 1 else "") + "`"
     load_end = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    ok = not (lost or failed or unfinished or still)
+    ok = not (lost or failed or interrupted or unfinished or still)
     names = [r.name for r in simulated()]
     lines = [
-        f"# Every simulated robot ({', '.join(names)}), every behaviour: action start times side by side",
+        f"# Every simulated robot ({', '.join(names)}), the census's behaviours: action start times side by side",
         "",
         f"Machine: {where}; load average at the end {load_end}.",
-        f"Run {when:%Y-%m-%d %H:%M} UTC: {command}; {scope} ({n}), simulated time x{args.scale:g},"
+        f"Run {when:%Y-%m-%d %H:%M} UTC: {command}; {scope}, simulated time x{args.scale:g},"
         f" simulators {args.simulators.replace('-', ' ')}, {args.workers} worker(s);"
         f" {wall / 60:.1f} min wall, {cpu / 60:.1f} min CPU in the comparing process(es)"
         f" ({cpu / max(n, 1) * 1000:.0f} ms a behaviour).",
@@ -339,6 +352,9 @@ def report(
         f"| behaviours | {n} | every one of the census |",
         f"| actions lost (neither started, skipped nor failed), both runs | {lost} | 0 |",
         f"| actions failed, both runs | {failed} | 0 |",
+        f"| actions interrupted (cut short outside the stack), both runs | {len(interrupted)}"
+        f"{' (' + '; '.join(sorted({f'{robot}: {why}' for _, robot, why in interrupted})[:5]) + ')' if interrupted else ''}"
+        " | 0 |",
         f"| scripts not `finished` on every robot, both runs | {unfinished} | 0 |",
         f"| behaviours over {LIMIT_MS:g} ms, first run | {len(over)} | 0 |",
         f"| … still over on their rerun | {len(still)} | 0 |",
@@ -425,14 +441,17 @@ def report(
 
 
 NOTES = [
-    "A behaviour's start difference is, over its actions, the largest gap between the two robots' `started`",
+    "A behaviour's start difference is, over its actions, the largest gap between the robots' `started`",
     "events, in wall-clock time from the common submission (not divided by the scale: what the clients and",
     "simulators add does not shrink with it). Misty's `started` is its HTTP reply (the robot took the",
     "command); NAO's is the qi call going out (NAOqi says nothing sooner than the result), so Misty starts",
     "each command a loopback HTTP round trip later, and commands due together, and for one part of the",
     "robot, queue behind each other's round trips. Speech queued behind speech starts when the robot",
     "reports the first one done (Misty: its `TextToSpeechComplete` event; NAO: `say` returning); the two",
-    "simulators speak at one rate, so that is the same moment on both.",
+    "simulators speak at one rate, so that is the same moment on both. Reachy Mini's `started` is the answer",
+    "of its daemon (the vendor's own, a process of its own even with `--simulators in-process`) to the",
+    "move's first target (`POST /api/move/set_target`) or to `play_sound`: one loopback round trip to",
+    "another process, which is most of what it starts later than the others (`benchmarks/start_times.py`).",
     "",
     "How the set-up moves the numbers (the first 2000 behaviours, 2026-12-14, quiet machine; largest start",
     "difference per behaviour p50 / p99 / max in ms): simulators in processes of their own, 1 worker",
@@ -471,6 +490,7 @@ def main() -> int:
         "--simulators", choices=("processes", "in-process"), default="processes", help="(%(default)s)"
     )
     parser.add_argument("--limit", type=int, default=None, help="only the first N behaviours")
+    parser.add_argument("--every", type=int, default=1, help="only every K-th behaviour (%(default)s: all)")
     parser.add_argument("--progress", type=int, default=250, help="a progress line every N behaviours")
     parser.add_argument(
         "--detail-ms", type=float, default=DETAIL_MS, help="keep the full comparison over this (%(default)g)"
@@ -478,8 +498,8 @@ def main() -> int:
     parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.scale <= 0 or args.workers < 1:
-        parser.error("--scale must be positive and --workers at least 1")
+    if args.scale <= 0 or args.workers < 1 or args.every < 1:
+        parser.error("--scale must be positive, --workers and --every at least 1")
     if args.worker is not None:
         from shared import logs
 

@@ -58,7 +58,13 @@ SOURCES = (
     Source(
         "compare_census.md",
         "benchmarks/compare_census.py",
-        "every behaviour on both simulated robots: how far apart their actions start",
+        "the census's behaviours on every simulated robot: how far apart their actions start, and what each "
+        "robot did instead",
+    ),
+    Source(
+        "start_times.md",
+        "benchmarks/start_times.py",
+        "the three robots' start times side by side, and where they go: each driver command and HTTP call",
     ),
     Source(
         "nao_pool.md",

@@ -39,7 +39,7 @@ from shared.script_runner import Driver, ScriptRunner
 
 ROOT: Final = Path(__file__).resolve().parents[2]
 ORIGIN: Final = Origin(service="sar-compare", instance="compare")
-TERMINAL: Final = frozenset({"finished", "failed", "cancelled", "preempted"})
+TERMINAL: Final = frozenset({"finished", "failed", "cancelled", "preempted", "interrupted", "refused"})
 WARM_UP_ACTIONS: Final = (
     Action("SayText", ("Hello.",)),
     Action("LookInDirection", ("center",)),
@@ -208,6 +208,8 @@ def _apply(o: Outcome, driver: RecordingDriver, event: ActionEvent, t: float, ac
         o.completed = t
     elif event.status == "skipped":
         o.skipped = event.reason
+    elif event.status == "interrupted":
+        o.interrupted = event.reason
     elif event.status == "failed":
         o.error = event.error
         if action.name != "Pause":

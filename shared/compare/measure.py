@@ -39,6 +39,7 @@ class Outcome:
     substitute: tuple[Action, ...] = ()
     skipped: str = ""
     error: str = ""
+    interrupted: str = ""  # the robot's reason, when something outside the stack cut the action short
     calls: list[DriverCall] = field(default_factory=list)
 
     @property
@@ -126,6 +127,7 @@ def _outcome_builtins(o: Outcome) -> dict[str, Any]:
         "substitute": [{"name": s.name, "args": list(s.args)} for s in o.substitute],
         "skipped": o.skipped,
         "error": o.error,
+        "interrupted": o.interrupted,
         "calls": [{"driver": c.text(), "robot": c.raw} for c in o.calls],
         "lost": o.lost,
     }
