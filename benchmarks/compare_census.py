@@ -59,6 +59,7 @@ from sar.commands.compare import census_scripts, simulated  # noqa: E402
 from shared.compare import (  # noqa: E402
     MAX_START_DIFF,
     Comparison,
+    as_script,
     compare,
     simulated_robots,
     simulator_processes,
@@ -207,7 +208,8 @@ async def work(args: argparse.Namespace) -> None:
             if found["max_ms"] > LIMIT_MS:
                 late.append((i, script))
         for i, script in late:  # once more, at the end: not in the moment that made it late
-            emit("rerun", await run(i, script))
+            again = as_script(script.intent, script.description, script.actionList)  # a new id: not refused
+            emit("rerun", await run(i, again))
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         emit("end", {"worker": args.worker, "wall_s": wall, "cpu_s": cpu})
 
