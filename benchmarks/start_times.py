@@ -6,8 +6,8 @@
 
 - every call a robot client makes through ``shared/robot_http.py`` (by client and path, to its reply);
 - every driver command, from the runner's call to the moment the driver says the robot took it (its
-  ``started``: Misty's HTTP reply, NAO's ``pCall`` answer, Reachy Mini's answer to the move's first
-  target or to ``play_sound``), by robot and method;
+  ``started``: Misty's HTTP reply, NAO's ``pCall`` answer; each robot's page in ``docs/robots/`` says
+  what its own is), by robot and method;
 - per robot, how much later than the earliest robot it started each action, and each behaviour's
   largest start spread, over each pair of robots and over all.
 
