@@ -45,8 +45,11 @@ BEHAVIOUR_SCALE = 0.05
 
 
 def sar_compare(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    """``sar compare ARGS`` on every robot of the registry, so its consistency is checked at the bound the
+    slowest robot is held to (``OTHER_ROBOTS_START_BOUND``; an explicit ``--max-diff`` in ARGS wins)."""
+    bound = ("--max-diff", f"{OTHER_ROBOTS_START_BOUND * 1000:g}")
     return subprocess.run(
-        [sys.executable, "-m", "sar.cli", "compare", *args],
+        [sys.executable, "-m", "sar.cli", "compare", *bound, *args],
         cwd=ROOT,
         capture_output=True,
         text=True,
