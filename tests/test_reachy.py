@@ -44,7 +44,7 @@ from shared.messages import (
     Origin,
     ScriptEvent,
 )
-from shared.script_runner import ScriptRunner, driven
+from shared.script_runner import DriverError, ScriptRunner, driven
 from shared.testing import run_service, start_router
 
 ORIGIN = Origin(service="test", instance="t")
@@ -244,7 +244,12 @@ def test_the_simulated_daemon_stays_on_loopback(daemon: Daemon) -> None:
 
 
 def test_each_action_lands_where_it_was_commanded(daemon: Daemon) -> None:
-    """Every action with every argument, one after another: the pose the daemon reports is the command."""
+    """Every action with every argument, one after another: the pose the daemon reports is the command.
+
+    No failure is tolerated: the driver streams each move and sets its last target itself, so the
+    daemon's goto, whose interpolation fails a move at its end when its thread is starved ("time value
+    is out of range [0,1]", docs/robots/reachy.md), is not in the path; a refused target is reported
+    with the daemon's words (the test after the next)."""
 
     async def main() -> None:
         async with driving(daemon) as driver:
@@ -272,12 +277,53 @@ def test_a_target_out_of_range_is_clamped_and_the_clamped_target_is_reached(daem
                 Pose(pitch=38, yaw=-100, body_yaw=-160),
             ):
                 before = sum(client.limits.clamped.values())
-                move = await client.goto(wild, 0.1)
-                await asyncio.wait_for(move.done, 5)
-                assert await client.set_target(wild)  # as the driver ends each move (driver._arrive)
+                assert await client.set_target(wild)  # as the driver sends a move's first and last targets
                 assert sum(client.limits.clamped.values()) > before
-                assert move.sent == client.clamp(wild) != wild
-                assert_landed(await settled(client, target=move.sent), move.sent)
+                sent = client.clamp(wild)
+                assert sent != wild
+                assert_landed(await settled(client, target=sent), sent)
+
+    asyncio.run(main())
+
+
+def test_a_target_the_daemon_refuses_fails_the_move_with_the_daemons_own_words_and_nothing_more_is_sent(
+    daemon: Daemon,
+) -> None:
+    """The daemon answers a target it cannot take on the target stream with an error ``detail``: the
+    move being streamed fails with exactly that, it is not sent again, and the robot stays put."""
+
+    async def main() -> None:
+        async with driving(daemon) as driver:
+            driver.timing = Timing(look=3.0)
+            said: list[str] = []
+            refused = driver.client.on_target_error
+            assert refused is not None
+
+            def note(detail: str) -> None:
+                said.append(detail)
+                refused(detail)
+
+            driver.client.on_target_error = note
+            done = await driver.look_in_direction("left")
+            sent: list[Pose] = []
+            streamed = driver.client.stream_target
+
+            async def counted(pose: Pose) -> None:
+                sent.append(pose)
+                await streamed(pose)
+
+            driver.client.stream_target = counted  # type: ignore[method-assign]
+            await driver.client.open_target_stream()
+            assert driver.client._targets is not None
+            await driver.client._targets.send_str("{not a target")  # what the daemon cannot read
+            with pytest.raises(DriverError) as failed:
+                await asyncio.wait_for(done, 5)
+            assert said and str(failed.value) == f"the daemon refused a target: {said[0]}"
+            stopped_at, streamed_before = await settled(driver.client), len(sent)
+            await asyncio.sleep(0.3)
+            assert len(sent) == streamed_before  # nothing sent after the refusal
+            assert_landed(await driver.client.state(), stopped_at)
+            assert abs(stopped_at.yaw - 30) > 1  # stopped on the way to 30°
 
     asyncio.run(main())
 
@@ -424,24 +470,40 @@ def test_a_higher_priority_script_preempts_the_running_one(daemon: Daemon) -> No
     asyncio.run(main())
 
 
-def test_a_move_stopped_on_the_daemon_by_someone_else_is_interrupted(daemon: Daemon) -> None:
+def test_a_move_another_program_starts_on_the_daemon_interrupts_ours_and_is_not_fought(
+    daemon: Daemon,
+) -> None:
+    """Another program's goto takes the robot over (the daemon ignores targets while its own move runs):
+    the look being streamed is interrupted, naming the daemon's move, the rest of the script runs on, and
+    the robot ends where the other program's move took it (toward yaw −17°, antennas 0), not ours."""
+
     async def main() -> None:
         async with running(daemon) as run:
             run.runner.driver.timing = Timing(look=3.0)  # type: ignore[attr-defined]
             s = script(Action("LookInDirection", ("upperLeft",)), Action("SayText", ("Still here.",)))
             run.runner.submit(s)
-            client = run.runner.driver.client  # type: ignore[attr-defined]
             deadline = time.monotonic() + 10
-            while not await client.running():
+            while not [e for e in run.actions(s.id) if e.index == 0 and e.status == "started"]:
                 assert time.monotonic() < deadline, run.events
                 await asyncio.sleep(0.01)
-            moving = await client.running()
-            async with httpx.AsyncClient() as http:  # another program on the robot stops the move
-                await http.post(f"{daemon.url}/api/move/stop", json={"uuid": moving[0]})
+            theirs = {"head_pose": {"x": 0, "y": 0, "z": 0, "roll": 0, "pitch": 0, "yaw": -0.3}}
+            async with httpx.AsyncClient() as http:  # another program on the robot moves it
+                reply = await http.post(
+                    f"{daemon.url}/api/move/goto",
+                    json={**theirs, "antennas": [0, 0], "body_yaw": 0, "duration": 0.3},
+                )
+            uuid = reply.json()["uuid"]
             assert await run.until(s.id) == "interrupted"
             looked = [e for e in run.actions(s.id) if e.index == 0]
-            assert looked[-1].status == "interrupted" and looked[-1].reason == "the move was stopped"
+            assert looked[-1].status == "interrupted"
+            assert looked[-1].reason == f"a move of the daemon's own ({uuid}) took the robot over"
             assert [e.status for e in run.actions(s.id) if e.index == 1][-1] == "completed"
+            client = run.runner.driver.client  # type: ignore[attr-defined]
+            await asyncio.sleep(0.4)  # their move is over (the daemon's goto ends short of its target)
+            theirs_at = await settled(client)
+            assert theirs_at.yaw < -10 and all(abs(a) < 5 for a in theirs_at.antennas), theirs_at
+            await asyncio.sleep(0.3)
+            assert_landed(await client.state(), theirs_at)  # and the bridge sends nothing after it
 
     asyncio.run(main())
 
@@ -537,7 +599,7 @@ def test_the_bridge_over_the_bus(daemon: Daemon) -> None:
 @pytest.mark.serial  # its start-time bounds, in milliseconds, need the cores to themselves
 def test_sar_compare_runs_it_beside_the_others_and_reports_what_it_does_otherwise(tmp_path: Path) -> None:
     """`sar compare` takes every robot of the registry: Reachy Mini's daemon started for it, its substitutes
-    reported as the action itself, its raw calls the daemon's REST calls."""
+    reported as the action itself, its raw calls the daemon's REST calls and the targets streamed."""
     paper = {
         "intent": "instruct",
         "description": "three robots",
@@ -561,7 +623,9 @@ def test_sar_compare_runs_it_beside_the_others_and_reports_what_it_does_otherwis
     assert result["script"]["reachy"] == "finished" and len(result["script"]) >= 3, done.stderr
     tilt, point, _, eyes, say = (a["robots"]["reachy"] for a in result["actions"])
     assert tilt["substitute"] == [] and tilt["events"] == ["started", "completed"]
-    assert tilt["calls"][0]["robot"][0].startswith("POST /api/move/goto")
+    sent = tilt["calls"][0]["robot"]  # the move's first target, then the targets streamed
+    assert sent[0].startswith("POST /api/move/set_target")
+    assert sent[1].startswith("WS /api/move/ws/set_target")
     for substituted, action in ((point, paper["actionList"][1]), (eyes, paper["actionList"][3])):
         assert substituted["substitute"] == [action]
         assert substituted["events"] == ["substituted", "started", "completed"]

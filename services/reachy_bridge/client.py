@@ -1,24 +1,25 @@
-"""Reachy Mini's daemon as the bridge speaks to it: its REST API and its move-event WebSocket (aiohttp).
+"""Reachy Mini's daemon as the bridge speaks to it: its REST API and its move WebSockets (aiohttp).
 
-The daemon (``reachy-mini-daemon``, Pollen Robotics' own; ``docs/robots/reachy-mini.md``) is the robot's
+The daemon (``reachy-mini-daemon``, Pollen Robotics' own; ``docs/robots/reachy.md``) is the robot's
 API, on the robot's computer or the one it is plugged into, and also its simulation (``--mockup-sim``).
-This module speaks only that protocol: no ``reachy_mini`` import.
+This module speaks only that protocol: no ``reachy_mini`` import. Every pose sent is a whole
+:class:`~services.reachy_bridge.mapping.Pose` (head roll, pitch, yaw; body yaw; antennas), every value
+clamped into :data:`LIMITS` first (the daemon checks none of them: it took a 115° pitch and moved the
+head elsewhere) and converted to radians.
 
-- Moves: :meth:`ReachyClient.goto` sends ``POST /api/move/goto`` with a whole :class:`~services.reachy_bridge.mapping.Pose`
-  (head roll, pitch, yaw; body yaw; antennas), every value clamped into :data:`LIMITS` first (the daemon
-  checks none of them: it took a 115° pitch and moved the head elsewhere) and converted to radians. The
-  daemon answers with the move's ``uuid`` at once and runs it in the background; its events, on one
-  WebSocket ``/api/move/ws/updates`` kept connected with backoff, resolve the returned :class:`Move`'s
-  ``started`` (``move_started``) and ``done`` (``move_completed``; ``move_cancelled`` →
-  :class:`~shared.script_runner.Interrupted`, ``move_failed`` → :class:`ReachyError`). An event may come
-  before the reply that names its uuid: it is kept until then.
-- The daemon runs one move at a time and *ignores* a goto sent while another runs (it still reports it
-  ``move_completed``), so the caller (the driver) must stop the running move first: :meth:`stop_move`
-  (``POST /api/move/stop``), :meth:`running` (``GET /api/move/running``).
+- Targets, the way the driver moves the robot: :meth:`ReachyClient.set_target` (``POST
+  /api/move/set_target``) sets a pose at once and answers whether the daemon took it (it ignores targets
+  while one of its own moves runs); :meth:`ReachyClient.stream_target` sends one on the WebSocket
+  ``/api/move/ws/set_target`` (connected on first use, :meth:`open_target_stream`), which answers nothing
+  but a refusal: each refusal's ``detail`` goes to :attr:`ReachyClient.on_target_error`.
+- The daemon's own moves (someone else's goto, a recorded move): while one runs, the daemon ignores
+  targets. Its move events come on the WebSocket ``/api/move/ws/updates``, kept connected with backoff
+  (the client's event stream); every ``move_started`` goes to :attr:`ReachyClient.on_move_started`.
+  :meth:`running` (``GET /api/move/running``) lists them, :meth:`stop_move` (``POST /api/move/stop``)
+  stops one.
 - Sound: :meth:`upload_sound` (``POST /api/media/sounds/upload``, multipart), :meth:`play_sound`,
   :meth:`stop_sound` (``POST /api/media/play_sound`` / ``stop_sound``). The daemon has no text-to-speech.
-- State: :meth:`state` (``GET /api/state/full``), the pose the robot reports, in degrees;
-  :meth:`set_target` (``POST /api/move/set_target``) sets a pose at once when no move runs.
+- State: :meth:`state` (``GET /api/state/full``), the pose the robot reports, in degrees.
 
 The lifecycle (the HTTP session, the event WebSocket kept connected and reconnected at once when the
 daemon answers again) is the shared one of ``shared/robot_http.py``: a call that could not be sent
@@ -30,9 +31,9 @@ lost is never sent again (:class:`ReachyAnswerLost`: it may have run); any other
 from __future__ import annotations
 
 import asyncio
+import json
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
 from typing import Any, Final
 
 import aiohttp
@@ -41,9 +42,8 @@ from services.reachy_bridge.mapping import Pose
 from shared import logs
 from shared.robot_http import AnswerLost, Reply, Retry, RobotCallError, RobotHttpClient
 from shared.robot_limits import Limits, Range
-from shared.script_runner import Interrupted
 
-__all__ = ["LIMITS", "Move", "ReachyAnswerLost", "ReachyClient", "ReachyError", "ReachyUnreachable", "Retry"]
+__all__ = ["LIMITS", "ReachyAnswerLost", "ReachyClient", "ReachyError", "ReachyUnreachable", "Retry"]
 
 log = logs.get_logger("reachy_bridge.client")
 
@@ -71,7 +71,7 @@ LIMITS: Final = Limits(
     }
 )
 MOVE_EVENTS: Final = "/api/move/ws/updates"
-EARLY_KEPT: Final = 64  # events of moves whose uuid is not known yet (a reply still on its way)
+TARGETS: Final = "/api/move/ws/set_target"
 UPLOAD_TIMEOUT: Final = 30.0  # seconds for a sound upload's answer (see upload_sound)
 
 
@@ -85,17 +85,6 @@ class ReachyUnreachable(ReachyError):
 
 class ReachyAnswerLost(ReachyError, AnswerLost):
     """A call reached the daemon (or may have) but its answer was lost: not sent again."""
-
-
-@dataclass(eq=False, slots=True)
-class Move:
-    """One goto: its ``uuid``, the pose sent (clamped, degrees), and the futures its events resolve."""
-
-    uuid: str
-    sent: Pose
-    duration: float
-    started: asyncio.Future[None] = field(default_factory=lambda: asyncio.get_running_loop().create_future())
-    done: asyncio.Future[None] = field(default_factory=lambda: asyncio.get_running_loop().create_future())
 
 
 class ReachyClient(RobotHttpClient):
@@ -117,8 +106,13 @@ class ReachyClient(RobotHttpClient):
     ) -> None:
         super().__init__(url, timeout=timeout, retry=retry)
         self.limits = limits
-        self._moves: dict[str, Move] = {}
-        self._early: dict[str, list[Mapping[str, Any]]] = {}
+        self._targets: aiohttp.ClientWebSocketResponse | None = None
+        self._targets_reader: asyncio.Task[None] | None = None
+        self._targets_opening = asyncio.Lock()
+        self.on_target_error: Callable[[str], None] | None = None
+        """Called with the daemon's ``detail`` of each target it refused on the target stream."""
+        self.on_move_started: Callable[[str], None] | None = None
+        """Called with the uuid of every move the daemon starts (anyone's)."""
 
     @property
     def listening(self) -> asyncio.Event:
@@ -144,31 +138,53 @@ class ReachyClient(RobotHttpClient):
             antennas=(lim.clamp("antenna", pose.antennas[0]), lim.clamp("antenna", pose.antennas[1])),
         )
 
-    async def goto(self, pose: Pose, duration: float) -> Move:
-        """Start a move to ``pose`` (clamped) over ``duration`` s; the :class:`Move` its events resolve.
+    async def open_target_stream(self) -> None:
+        """Connect the target stream (WebSocket ``/api/move/ws/set_target``) unless it is; ReachyError
+        naming it if it cannot be."""
+        async with self._targets_opening:
+            if self._targets is not None and not self._targets.closed:
+                return
+            if self._http is None:
+                raise ReachyError(f"WebSocket {TARGETS}: the client is not started")
+            scheme, rest = self.url.split("://", 1)
+            url = f"{'wss' if scheme == 'https' else 'ws'}://{rest}{TARGETS}"
+            try:
+                self._targets = await self._http.ws_connect(
+                    url, heartbeat=10, timeout=aiohttp.ClientWSTimeout(ws_receive=None, ws_close=self.timeout)
+                )
+            except (aiohttp.ClientError, OSError, TimeoutError) as err:
+                raise ReachyError(f"no target stream at {url}: {type(err).__name__}: {err}") from None
+            self._targets_reader = asyncio.ensure_future(self._read_targets(self._targets))
 
-        Needs the event stream (else nobody would know when the move starts or ends)."""
-        await self._wait_listening("POST /api/move/goto")
-        sent = self.clamp(pose)
-        seconds = self.limits.clamp("move.duration", duration)
-        head, antennas, body_yaw = _wire(sent)
-        body = {
-            "head_pose": head,
-            "body_yaw": body_yaw,
-            "antennas": antennas,
-            "duration": seconds,
-            "interpolation": "minjerk",
-        }
-        reply = await self.call("POST", "/api/move/goto", body)
-        uuid = str(reply.get("uuid", "")) if isinstance(reply, dict) else ""
-        if not uuid:
-            raise ReachyError(f"POST /api/move/goto: no uuid in the reply {reply!r}")
-        move = Move(uuid, sent, seconds)
-        move.done.add_done_callback(_retrieve)
-        self._moves[uuid] = move
-        for event in self._early.pop(uuid, ()):
-            self._apply(move, event)
-        return move
+    async def stream_target(self, pose: Pose) -> None:
+        """Send ``pose`` (clamped) on the target stream; nothing is awaited but the sending (the daemon
+        answers a refusal only, to :attr:`on_target_error`). ReachyError if it could not be sent."""
+        await self.open_target_stream()
+        assert self._targets is not None
+        head, antennas, body_yaw = _wire(self.clamp(pose))
+        body = {"target_head_pose": head, "target_antennas": antennas, "target_body_yaw": body_yaw}
+        try:
+            await self._targets.send_str(json.dumps(body))
+        except (aiohttp.ClientError, ConnectionError, RuntimeError) as err:
+            raise ReachyError(f"WebSocket {TARGETS}: {type(err).__name__}: {err} (not sent)") from None
+
+    async def _read_targets(self, ws: aiohttp.ClientWebSocketResponse) -> None:
+        async for message in ws:
+            if message.type != aiohttp.WSMsgType.TEXT:
+                continue
+            try:
+                answer = json.loads(message.data)
+            except ValueError:
+                continue
+            if isinstance(answer, dict) and answer.get("status") == "error" and self.on_target_error:
+                self.on_target_error(str(answer.get("detail") or "no detail"))
+
+    async def close(self) -> None:
+        if self._targets is not None:
+            await self._targets.close()
+        if self._targets_reader is not None:
+            await asyncio.gather(self._targets_reader, return_exceptions=True)
+        await super().close()
 
     async def set_target(self, pose: Pose) -> bool:
         """Set ``pose`` (clamped) at once, ``POST /api/move/set_target``; False if the daemon ignored it
@@ -256,47 +272,9 @@ class ReachyClient(RobotHttpClient):
         return _result(method, path, await self.request(method, path, **kwargs))
 
     # ---- events ------------------------------------------------------------------------------------
-    async def _wait_listening(self, call: str) -> None:
-        try:
-            await self.wait_stream(self.timeout)
-        except ReachyError as err:
-            raise ReachyError(f"{call}: {err}") from None
-
     def _deliver(self, event: Any) -> None:
-        if not isinstance(event, dict) or "uuid" not in event:
-            return
-        uuid = str(event["uuid"])
-        move = self._moves.get(uuid)
-        if move is not None:
-            self._apply(move, event)
-        else:  # its goto's reply is still on its way
-            self._early.setdefault(uuid, []).append(event)
-            while len(self._early) > EARLY_KEPT:
-                self._early.pop(next(iter(self._early)))
-
-    def _apply(self, move: Move, event: Mapping[str, Any]) -> None:
-        kind = str(event.get("type", ""))
-        if kind == "move_started":
-            _settle(move.started)
-            return
-        if kind not in ("move_completed", "move_cancelled", "move_failed"):
-            return
-        self._moves.pop(move.uuid, None)
-        _settle(move.started)  # a move that ends has started, whatever came first
-        if kind == "move_completed":
-            _settle(move.done)
-        elif kind == "move_cancelled":
-            _settle(move.done, Interrupted("the move was stopped"))
-        else:
-            _settle(
-                move.done, ReachyError(f"move {move.uuid} failed: {event.get('details') or 'no details'}")
-            )
-
-    def _on_stream_down(self, why: str) -> None:
-        moves, self._moves = self._moves, {}
-        for move in moves.values():
-            _settle(move.started, ReachyError(why))
-            _settle(move.done, ReachyError(why))
+        if isinstance(event, dict) and event.get("type") == "move_started" and self.on_move_started:
+            self.on_move_started(str(event.get("uuid", "")))
 
 
 def tilt_of(roll: float, pitch: float) -> float:
@@ -336,24 +314,9 @@ def _wire(pose: Pose) -> tuple[dict[str, float], list[float], float]:
     return head, [math.radians(a) for a in pose.antennas], math.radians(pose.body_yaw)
 
 
-def _settle(future: asyncio.Future[None], error: BaseException | None = None) -> None:
-    if future.done():
-        return
-    if error is None:
-        future.set_result(None)
-    else:
-        future.set_exception(error)
-
-
 def _result(method: str, path: str, reply: Reply) -> Any:
     body = reply.json()
     if 200 <= reply.status < 300:
         return body
     detail = body.get("detail") if isinstance(body, dict) else reply.body[:200].decode("utf-8", "replace")
     raise ReachyError(f"{method} {path}: HTTP {reply.status} ({detail or 'no detail'})")
-
-
-def _retrieve(future: asyncio.Future[None]) -> None:
-    # A completion nobody awaits any more (a cancelled script) must not log "exception never retrieved".
-    if not future.cancelled():
-        future.exception()
