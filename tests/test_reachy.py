@@ -27,7 +27,7 @@ import pytest
 
 from services.planner.behaviour import plan_behaviour
 from services.reachy_bridge import mapping
-from services.reachy_bridge.client import LIMITS, Move, ReachyClient, tilt_of
+from services.reachy_bridge.client import LIMITS, ReachyClient, tilt_of
 from services.reachy_bridge.driver import ACTIONS, SUBSTITUTIONS, ReachyDriver
 from services.reachy_bridge.mapping import Pose, Timing
 from services.reachy_bridge.simulator.daemon import Daemon
@@ -346,19 +346,19 @@ def test_a_move_that_comes_while_another_runs_takes_over_and_keeps_both_targets(
 
 
 def test_a_blink_is_an_antenna_twitch_out_and_back_that_the_daemon_runs(daemon: Daemon) -> None:
-    """Reachy Mini has no eyes: a Blink is two gotos, the antennas 20° apart and back to where they were
-    (here a SetEyes's), each started by the daemon; the rest of the pose is kept."""
+    """Reachy Mini has no eyes: a Blink is two moves, the antennas 20° apart and back to where they were
+    (here a SetEyes's), each taken by the daemon; the rest of the pose is kept."""
 
     async def main() -> None:
         async with driving(daemon) as driver:
-            sent: list[Pose] = []
-            goto = driver.client.goto
+            sent: list[Pose] = []  # each move's target, as the driver streams it to the daemon
+            send = driver._send
 
-            async def noting(pose: Pose, seconds: float) -> Move:
+            async def noting(pose: Pose, seconds: float, actions: int) -> list[asyncio.Future[None]]:
                 sent.append(pose)
-                return await goto(pose, seconds)
+                return await send(pose, seconds, actions)
 
-            driver.client.goto = noting  # type: ignore[method-assign]
+            driver._send = noting  # type: ignore[method-assign]
             await asyncio.wait_for(await driver.set_eyes("happy"), 5)
             await asyncio.wait_for(await driver.blink(), 5)
             happy = mapping.eyes(Pose(), "happy")
