@@ -12,9 +12,11 @@ How it treats Zenoh (see ``docs/zenoh.md``):
 
 - User code never runs on Zenoh's network threads. Each subscription, queryable and presence watch has
   its own worker thread and bounded queue; Zenoh's callback (a Python thread of its own per subscription
-  in zenoh-python 1.10) only enqueues. A slow callback delays only its own subscription. One exception,
-  asked for by ``inline_when_idle`` (the planner's intents): a message after a quiet spell, with nothing
-  queued, is handled on that callback thread itself, one thread switch fewer; a burst queues as below.
+  in zenoh-python 1.10) only copies the sample's bytes out and enqueues them (a queued ``zenoh.Sample``
+  would keep its whole receive batch alive, see :class:`_Taken`). A slow callback delays only its own
+  subscription. One exception, asked for by ``inline_when_idle`` (the planner's intents): a message
+  after a quiet spell, with nothing queued, is handled on that callback thread itself, one thread switch
+  fewer; a burst queues as below.
   What a full queue does is the subscription's stated policy (``docs/architecture.md``, "Delivery"):
 
   - ``on_shed`` given (intents, scripts): the message goes to a second bounded queue whose worker hands it
@@ -271,6 +273,10 @@ class _Worker:
                     self._held += weight
                 return
 
+    @property
+    def queued(self) -> int:
+        return self._queue.qsize()
+
     def stop(self, timeout: float = 2.0) -> None:
         self._stopping = True
         with suppress(queue.Full):  # when full, the worker sees _stopping after the item it is on
@@ -347,6 +353,11 @@ class Subscription:
     def inline(self) -> int:
         """Messages handled on Zenoh's callback thread (``inline_when_idle``), not by the worker."""
         return self._worker.inline
+
+    @property
+    def queued(self) -> int:
+        """Messages waiting in this subscription's queue now (not counting the one being handled)."""
+        return self._worker.queued
 
     def close(self) -> None:
         if self._entity is not None:
@@ -481,13 +492,12 @@ class Bus:
         concrete = "*" not in key and "$" not in key  # then every sample comes on the key itself
 
         def decoded(handle: Callable[[T, Received], object]) -> Callable[[zenoh.Sample, int], None]:
-            def deliver(sample: zenoh.Sample, received_ns: int) -> None:
-                if sample.kind != zenoh.SampleKind.PUT:
+            def deliver(sample: _Taken, received_ns: int) -> None:
+                if not sample.put:
                     return  # nothing in this layout is deleted; a delete is no message
-                where = key if concrete else str(sample.key_expr)
-                received = _received(where, sample.attachment, received_ns)
+                received = _received(sample.key, sample.attachment, received_ns)
                 try:
-                    msg = decode(_bytes(sample.payload, message_type), message_type)
+                    msg = decode(_checked(sample, message_type), message_type)
                 except MessageError as err:
                     _report(
                         MessageError(err.expected, err.path, err.reason, received.key), received, on_error
@@ -501,8 +511,11 @@ class Bus:
         overflow = None
         if on_shed is not None:
             overflow = _Worker(f"{key} (shed)", decoded(on_shed), 0, block=True, budget=SHED_QUEUE_BYTES)
+        named = key if concrete else None
         declare = (
-            self._replaying(key) if replay else lambda offer: self._session.declare_subscriber(key, offer)
+            self._replaying(key, named)
+            if replay
+            else lambda offer: self._session.declare_subscriber(key, _taking(offer, named))
         )
         return self._subscription(
             key,
@@ -514,14 +527,14 @@ class Bus:
             idle_gap_ns=IDLE_GAP_NS if inline_when_idle else None,
         )
 
-    def _replaying(self, key: str) -> Callable[[Callable[[Any], None]], Any]:
+    def _replaying(self, key: str, named: str | None) -> Callable[[Callable[[Any], None]], Any]:
         """How to declare an advanced subscriber of ``key``: history on arrival, recovery of misses."""
 
         def declare(offer: Callable[[Any], None]) -> _Replaying:
             sub = zenoh_ext.declare_advanced_subscriber(
                 self._session,
                 key,
-                offer,
+                _taking(offer, named),
                 history=zenoh_ext.HistoryConfig(detect_late_publishers=True, max_age=REPLAY_WINDOW),
                 recovery=zenoh_ext.RecoveryConfig(heartbeat=True),
                 subscriber_detection=True,
@@ -534,16 +547,19 @@ class Bus:
         """Call ``on_sample(sample, received)`` with the bytes of whatever is put on ``key``, undecoded,
         so a payload that is no valid message reaches it too (recorders, traces)."""
 
-        def deliver(sample: zenoh.Sample, received_ns: int) -> None:
-            if sample.kind != zenoh.SampleKind.PUT:
+        def deliver(sample: _Taken, received_ns: int) -> None:
+            if not sample.put:
                 return
-            attachment = sample.attachment
-            received = _received(str(sample.key_expr), attachment, received_ns)
-            raw = RawSample(sample.payload.to_bytes(), None if attachment is None else attachment.to_bytes())
+            received = _received(sample.key, sample.attachment, received_ns)
+            assert sample.payload is not None  # taken whole, whatever its size: a recorder keeps it
             with _context(None, received):
-                on_sample(raw, received)
+                on_sample(RawSample(sample.payload, sample.attachment), received)
 
-        return self._subscription(key, deliver, lambda offer: self._session.declare_subscriber(key, offer))
+        return self._subscription(
+            key,
+            deliver,
+            lambda offer: self._session.declare_subscriber(key, _taking(offer, None, limit=None)),
+        )
 
     # ---- query / queryable -------------------------------------------------------------------------
     def queryable(
@@ -563,7 +579,8 @@ class Bus:
 
         def answer(query: zenoh.Query, received_ns: int) -> None:
             with query:  # dropping the query tells the querier this queryable is done
-                received = _received(key, query.attachment, received_ns)
+                attachment = query.attachment
+                received = _received(key, None if attachment is None else attachment.to_bytes(), received_ns)
                 try:
                     request = self._request(query, request_type)
                 except MessageError as err:
@@ -680,14 +697,15 @@ class Bus:
         """
         key = self.keys.alive(service, ANY)
 
-        def deliver(sample: zenoh.Sample, _: int) -> None:
-            route = self.keys.parse(str(sample.key_expr))
-            alive = sample.kind == zenoh.SampleKind.PUT
-            on_change(Presence(route.service or "", route.instance or "", alive))
+        def deliver(sample: _Taken, _: int) -> None:
+            route = self.keys.parse(sample.key)
+            on_change(Presence(route.service or "", route.instance or "", sample.put))
 
         liveliness = self._session.liveliness()
         return self._subscription(
-            key, deliver, lambda offer: liveliness.declare_subscriber(key, offer, history=True)
+            key,
+            deliver,
+            lambda offer: liveliness.declare_subscriber(key, _taking(offer, None), history=True),
         )
 
     # ---- plumbing ----------------------------------------------------------------------------------
@@ -756,8 +774,54 @@ def _missed(key: str, miss: Any) -> None:
 
 def _weight(item: Any) -> int:
     """The payload bytes a queued sample holds (for a queue bounded by bytes)."""
-    payload = getattr(item, "payload", None)
-    return len(payload) if payload is not None else 0
+    return item.size if isinstance(item, _Taken) else 0
+
+
+@dataclass(frozen=True, slots=True)
+class _Taken:
+    """What a subscription keeps of a Zenoh sample: its key, kind and bytes, copied out on Zenoh's callback.
+
+    A queued ``zenoh.Sample`` would keep the whole receive batch it came in alive (Zenoh reads each batch
+    into a buffer of its own, about 64 KiB, and a payload is a slice of it): 1,024 queued messages of a
+    few hundred bytes held 47 MiB (``tests/test_bus.py``). Copied, a queued message costs its own size,
+    so what a full queue holds is :data:`QUEUE_SIZE` (or the subscription's) times the messages' size.
+    """
+
+    key: str
+    put: bool  # a PUT (else a DELETE, or a liveliness token gone)
+    payload: bytes | None  # None: over the size limit, not copied (``size`` says how big it was)
+    size: int
+    attachment: bytes | None
+
+
+def _taking(
+    offer: Callable[[_Taken], None], key: str | None, *, limit: int | None = input_limits.MAX_PAYLOAD_BYTES
+) -> Callable[[zenoh.Sample], None]:
+    """Zenoh's callback: ``offer`` each sample as a :class:`_Taken` (on ``key`` when the subscription's is
+    concrete, saving its key expression's text); a payload over ``limit`` bytes is not copied."""
+
+    def take(sample: zenoh.Sample) -> None:
+        payload, attachment = sample.payload, sample.attachment
+        size = len(payload)
+        offer(
+            _Taken(
+                key if key is not None else str(sample.key_expr),
+                sample.kind == zenoh.SampleKind.PUT,
+                payload.to_bytes() if limit is None or size <= limit else None,
+                size,
+                None if attachment is None else attachment.to_bytes(),
+            )
+        )
+
+    return take
+
+
+def _checked(sample: _Taken, expected: object) -> bytes:
+    """A taken payload's bytes, or a MessageError when it was over the size limit (never copied)."""
+    if sample.payload is None:
+        problem = input_limits.size_problem(sample.size) or "over the size limit"
+        raise MessageError(getattr(expected, "__name__", str(expected)), "$", problem)
+    return sample.payload
 
 
 def _bytes(payload: zenoh.ZBytes, expected: object) -> bytes:
@@ -768,11 +832,11 @@ def _bytes(payload: zenoh.ZBytes, expected: object) -> bytes:
     return payload.to_bytes()
 
 
-def _received(key: str, attachment: zenoh.ZBytes | None, received_ns: int) -> Received:
+def _received(key: str, attachment: bytes | None, received_ns: int) -> Received:
     if attachment is None:
         return Received(key, received_ns=received_ns)
     try:
-        meta = decode(attachment.to_bytes(), Attachment)
+        meta = decode(attachment, Attachment)
     except MessageError as err:
         log.warning("unreadable attachment", key=key, problem=str(err))
         return Received(key, received_ns=received_ns)

@@ -6,6 +6,7 @@ this process publishes and queries, the echo answers.
 
 from __future__ import annotations
 
+import ctypes
 import io
 import json
 import logging
@@ -371,3 +372,44 @@ def test_no_router_is_a_clear_error() -> None:
 def test_a_queryable_needs_a_concrete_key(bus: Bus) -> None:
     with pytest.raises(KeyExprError, match="concrete key"):
         bus.queryable(bus.keys.capabilities(ANY), None, lambda *_: None)
+
+
+def _heap_in_use() -> int:
+    """Bytes the C heap has handed out (glibc's ``mallinfo2``): Zenoh's Rust buffers as well as Python's."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        info = libc.mallinfo2
+    except (OSError, AttributeError):
+        pytest.skip("needs glibc's mallinfo2 to count the heap")
+
+    class Info(ctypes.Structure):
+        _fields_ = [(name, ctypes.c_size_t) for name in MALLINFO2_FIELDS]
+
+    info.restype = Info
+    return int(info().uordblks)
+
+
+MALLINFO2_FIELDS = ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks")
+
+
+def test_a_queued_message_holds_its_own_bytes_not_zenohs_receive_buffer(config: BusConfig) -> None:
+    # A zenoh.Sample kept in a queue keeps the whole receive batch it came in alive (about 64 KiB, for a
+    # message of a few hundred bytes): a subscriber that fell behind by its 1,024-message queue held
+    # 50-60 MiB (the soak's bridges and recorder, benchmarks/results/soak.md). Queued, a message is
+    # its bytes only.
+    release = threading.Event()
+    count = 1000
+    with Bus("test", config) as bus, Bus("test", replace(config, instance="sender")) as sender:
+        key = bus.keys.error("memory")  # not a replayed key: no publisher cache in this process
+        sub = bus.subscribe(key, Error, lambda *_: release.wait(30))
+        wait_subscribed(bus)
+        error = Error(origin=sender.origin, error="malformed", message="x" * 300)
+        sender.publish(key, error)
+        assert wait_until(lambda: sub.queued == 0)  # the first is in the callback, waiting
+        before = _heap_in_use()
+        for _ in range(count):
+            sender.publish(key, error)
+        assert wait_until(lambda: sub.queued == count)
+        grown = _heap_in_use() - before
+        release.set()
+    assert grown < count * 8 * 1024, f"{count} queued messages of 400 bytes hold {grown / 2**20:.1f} MiB"
