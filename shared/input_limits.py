@@ -42,6 +42,10 @@ _UNSAFE_TEXT: Final = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u206
 # Possessive: a plain `(?:[^"\\]|\\.)*` keeps a backtracking point per character of a string (32 MB for
 # one of 260,000 characters; the fuzz tests found it); this keeps none.
 _JSON_TOKENS: Final = re.compile(rb'"(?:[^"\\]++|\\.)*+"|[\[\]{}]')
+_JSON_STRINGS: Final = re.compile(rb'"(?:[^"\\]++|\\.)*+"')
+_AS_PARENTHESES: Final = bytes.maketrans(b"[{]}", b"(())")
+_NOT_BRACKETS: Final = bytes(sorted(set(range(256)) - set(b"[]{}")))
+_TOO_DEEP: Final = f"nested deeper than {MAX_DEPTH} levels (MAX_DEPTH)"
 
 
 _LENGTH_NAMES: Final = {
@@ -69,17 +73,47 @@ def size_problem(size: int) -> str | None:
 
 
 def depth_problem(data: bytes) -> str | None:
-    """Why JSON ``data`` nests too deeply to decode, or None; cheap for the usual message (it counts the
-    brackets first and walks them only when there are more than the limit)."""
+    """Why JSON ``data`` nests too deeply to decode, or None; cheap for the usual message.
+
+    Few brackets: nothing to look at. Else the strings are cut out and the brackets kept (both in C), and
+    the innermost pairs are taken away a level at a time (each level one ``bytes.replace``): what is left
+    after :data:`MAX_DEPTH` levels nests deeper. A walk token by token in Python took 45% of a busy
+    recorder's time (an ActionScript has more than 32 brackets); only brackets that do not pair up (no
+    JSON, but the decoder must not recurse on them either) are walked so, in :func:`_walked_depth_problem`.
+    """
     if data.count(b"[") + data.count(b"{") <= MAX_DEPTH:
         return None
+    brackets = _outside_strings(data).translate(_AS_PARENTHESES, _NOT_BRACKETS)
+    for _ in range(MAX_DEPTH):
+        if not brackets:
+            return None
+        inner = brackets.replace(b"()", b"")
+        if len(inner) == len(brackets):
+            return _walked_depth_problem(data)  # brackets that do not pair up
+        brackets = inner
+    if b"()" in brackets:  # a pair inside MAX_DEPTH others
+        return _TOO_DEEP
+    return None if not brackets else _walked_depth_problem(data)
+
+
+def _outside_strings(data: bytes) -> bytes:
+    """``data`` with its JSON strings cut out (a quote that no later quote closes starts none)."""
+    if b"\\" in data:  # an escaped quote does not end a string
+        return _JSON_STRINGS.sub(b"", data)
+    parts = data.split(b'"')  # without escapes, every other part is a string's inside
+    outside = b"".join(parts[::2])
+    return outside + parts[-1] if len(parts) % 2 == 0 else outside
+
+
+def _walked_depth_problem(data: bytes) -> str | None:
+    """:func:`depth_problem` token by token, as the decoder would meet them: for brackets that do not pair."""
     depth = 0
     for token in _JSON_TOKENS.finditer(data):
         mark = token[0]
         if mark in (b"[", b"{"):
             depth += 1
             if depth > MAX_DEPTH:
-                return f"nested deeper than {MAX_DEPTH} levels (MAX_DEPTH)"
+                return _TOO_DEEP
         elif mark in (b"]", b"}"):
             depth -= 1
     return None

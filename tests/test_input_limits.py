@@ -12,6 +12,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from benchmarks.overload import stand_in_robot, wait_addressed
 from shared import input_limits as limits
@@ -97,6 +99,75 @@ def test_under_each_limit_everything_decodes() -> None:
     assert len(decode(long, ActionScript).actionList[0].args[0]) == limits.MAX_TEXT_CHARS
     brackets = encode(script()).replace(b'"hello"', b'"' + b"[" * 100 + b'"')  # in a string: no nesting
     decode(brackets, ActionScript)
+
+
+def _depth_as_the_decoder_meets_it(data: bytes) -> int:
+    """The deepest nesting of ``data``'s brackets outside its strings, one character at a time (a quote
+    that no later quote closes starts no string)."""
+    depth = deepest = i = 0
+    while i < len(data):
+        char = data[i : i + 1]
+        if char == b'"':
+            end = _string_end(data, i + 1)
+            if end is not None:
+                i = end + 1
+                continue
+        elif char in b"[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in b"]}":
+            depth -= 1
+        i += 1
+    return deepest
+
+
+def _string_end(data: bytes, i: int) -> int | None:
+    while i < len(data):
+        if data[i : i + 1] == b"\\":
+            i += 2
+        elif data[i : i + 1] == b'"':
+            return i
+        else:
+            i += 1
+    return None
+
+
+_ATOMS = st.sampled_from([b"1", b'"a"', b'"[{"', b'"]}"', b'"\\\\"', b'"\\"["', b'"'])
+_JSONISH = st.recursive(
+    _ATOMS,
+    lambda inner: st.lists(inner, max_size=3).flatmap(
+        lambda items: st.sampled_from([b"[%s]", b"{%s}", b"[%s", b"%s}"]).map(
+            lambda shape: shape % b",".join(items)
+        )
+    ),
+    max_leaves=24,
+)
+
+
+@pytest.mark.parametrize(
+    ("inner", "deepest"),
+    [
+        (b'"[]"', 32),  # brackets in a string do not nest
+        (b'"[', 33),  # a quote no other closes starts no string: its bracket nests
+        (b'"\\"[]"', 32),  # an escaped quote does not end the string
+        (b'"\\\\"[]', 33),  # an escaped backslash does not escape the quote
+        (b"[]", 33),
+        (b"[", 33),  # unpaired: the decoder would recurse all the same
+    ],
+)
+def test_the_depth_check_at_the_limit(inner: bytes, deepest: int) -> None:
+    data = b"[" * limits.MAX_DEPTH + inner + b"]" * limits.MAX_DEPTH
+    assert _depth_as_the_decoder_meets_it(data) == deepest
+    assert (limits.depth_problem(data) is not None) == (deepest > limits.MAX_DEPTH)
+
+
+@settings(max_examples=400)
+@given(_JSONISH, st.integers(0, limits.MAX_DEPTH + 2))
+def test_the_depth_check_agrees_with_a_walk_through_the_brackets(inner: bytes, nesting: int) -> None:
+    # Near the limit, with strings holding brackets and quotes, and now and then a bracket unpaired.
+    data = b"[" * nesting + inner + b"]" * nesting
+    too_deep = limits.depth_problem(data) is not None
+    assert too_deep == (_depth_as_the_decoder_meets_it(data) > limits.MAX_DEPTH), data
 
 
 @pytest.mark.parametrize("char", ["\x00", "\u202e", "\u2066", "\x1b", "\x85"])
