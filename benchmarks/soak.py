@@ -3,11 +3,17 @@
 The stack of ``benchmarks/faults.py`` (a router, the planner, the Misty and NAO bridges with their
 simulators, the decider, the recorder, all real processes); a client sends intents for both robots at
 ``--rate`` for ``--seconds``. The resident memory (RSS) of each process is read from ``/proc`` once the
-warm-up is over (the caches of replay and duplicate ids filling up is the warm-up) and again at the end:
-the claim is that it stays flat (within ``FLAT_MIB``) and that nothing is lost: every intent one outcome,
-every accepted script one final event, every planned script answered by its bridge.
+warm-up is over and again at the end: the claim is that it stays flat (within ``FLAT_MIB``) and that
+nothing is lost: every intent one outcome, every accepted script one final event, every planned script
+answered by its bridge.
 
-    .venv/bin/python benchmarks/soak.py [--seconds 1800] [--rate 50] [--write]
+The warm-up (:func:`warm_up_for`) is what it takes the bounded memories to fill: the replay caches
+(``REPLAY_SAMPLES`` a key, seconds at this rate) and the duplicate-id memories of the planner and the
+bridges (``IDS_REMEMBERED`` ids each, 5.5 minutes at 50 intents a second); past it, a service's memory
+holds what its bounds allow and no more. The private part of RSS (``RssAnon``, the heap) is shown beside
+it: the rest is the libraries' code paged in as it first runs, shared by every process.
+
+    .venv/bin/python benchmarks/soak.py [--seconds 1800] [--rate 50] [--warm-up S] [--write]
 
 ``--write`` writes ``benchmarks/results/soak.md`` with the duration actually run.
 """
@@ -18,7 +24,7 @@ import argparse
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -27,21 +33,29 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks import machine  # noqa: E402 - after the path fix, to run from a checkout
 from benchmarks.faults import ROBOTS, Ledger, Sender, Stack, stack  # noqa: E402
 from shared.bus import Bus  # noqa: E402
+from shared.delivery import IDS_REMEMBERED  # noqa: E402
 from shared.messages import Cancel  # noqa: E402
 from shared.testing import wait_subscribed, wait_until  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "soak.md"
 FLAT_MIB = 5.0
-WARM_UP = 30.0  # seconds of load before the first reading: replay caches (1,024 samples a key) fill
+WARM_UP = 30.0  # seconds of load before the first reading, at least: replay caches (1,024 samples a key) fill
 SETTLE = 120.0
 
 
-def rss_mib(pid: int) -> float:
-    """The resident memory of process ``pid``, in MiB (Linux ``/proc``)."""
+def warm_up_for(rate: float) -> float:
+    """Seconds of load at ``rate`` intents a second until every bounded memory is full: the duplicate-id
+    memories (``IDS_REMEMBERED`` intents at the planner, as many scripts at each bridge) take longest."""
+    return max(WARM_UP, IDS_REMEMBERED / rate + WARM_UP)
+
+
+def rss_mib(pid: int, field: str = "VmRSS") -> float:
+    """The resident memory of process ``pid`` in MiB (Linux ``/proc``): all of it, or ``field`` of it
+    (``RssAnon``: the private part, heap and stacks)."""
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
+        if line.startswith(f"{field}:"):
             return int(line.split()[1]) / 1024
-    raise RuntimeError(f"no VmRSS for pid {pid}")
+    raise RuntimeError(f"no {field} for pid {pid}")
 
 
 def pids(s: Stack) -> dict[str, int]:
@@ -65,9 +79,16 @@ class Soak:
     end_mib: dict[str, float]  # once everything settled
     statuses: dict[str, int]
     errors: dict[str, int]
+    warm_up: float = WARM_UP
+    settled: bool = True  # everything owed was answered within SETTLE once the load stopped
+    start_anon_mib: dict[str, float] = field(default_factory=dict)  # RssAnon, when start_mib was read
+    end_anon_mib: dict[str, float] = field(default_factory=dict)
 
     def growth(self) -> dict[str, float]:
         return {n: round(self.end_mib[n] - self.start_mib[n], 1) for n in self.start_mib}
+
+    def anon_growth(self) -> dict[str, float]:
+        return {n: round(self.end_anon_mib[n] - self.start_anon_mib[n], 1) for n in self.start_anon_mib}
 
     @property
     def lost(self) -> int:
@@ -86,6 +107,7 @@ def soak(s: Stack, bus: Bus, seconds: float, rate: float, warm_up: float = WARM_
     with Sender(bus, ledger, rate):
         time.sleep(warm_up)  # the load is the clock here: the readings are taken while it runs
         start = {n: rss_mib(p) for n, p in pids(s).items()}
+        start_anon = {n: rss_mib(p, "RssAnon") for n, p in pids(s).items()}
         began = time.monotonic()
         quarters: list[dict[str, float]] = []
         for quarter in range(1, 5):  # a reading each quarter: growth that levels off is a queue filling
@@ -94,8 +116,9 @@ def soak(s: Stack, bus: Bus, seconds: float, rate: float, warm_up: float = WARM_
         ran = time.monotonic() - began
     for robot in ROBOTS:
         bus.publish(bus.keys.cancel(robot), Cancel(origin=bus.origin, robot=robot, reason="soak over"))
-    wait_until(ledger.settled, timeout=SETTLE)
+    settled = wait_until(ledger.settled, timeout=SETTLE)
     end = {n: rss_mib(p) for n, p in pids(s).items()}
+    end_anon = {n: rss_mib(p, "RssAnon") for n, p in pids(s).items()}
     ledger.close()
     return Soak(
         seconds=round(ran, 1),
@@ -110,6 +133,10 @@ def soak(s: Stack, bus: Bus, seconds: float, rate: float, warm_up: float = WARM_
         end_mib={n: round(v, 1) for n, v in end.items()},
         statuses=dict(ledger.statuses()),
         errors=dict(ledger.error_counts()),
+        warm_up=warm_up,
+        settled=settled,
+        start_anon_mib={n: round(v, 1) for n, v in start_anon.items()},
+        end_anon_mib={n: round(v, 1) for n, v in end_anon.items()},
     )
 
 
@@ -117,12 +144,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1800.0, help="of load after the warm-up")
     parser.add_argument("--rate", type=float, default=50.0, help="intents a second (%(default)s)")
+    parser.add_argument(
+        "--warm-up",
+        type=float,
+        default=None,
+        help="seconds of load before the first reading (default: until the bounded memories are full)",
+    )
     parser.add_argument("--write", action="store_true", help="write benchmarks/results/soak.md")
     args = parser.parse_args(argv)
     described = machine.describe()
     started = datetime.now(UTC)
     with stack("soak-bench", lease_ms=None) as (s, bus):
-        result = soak(s, bus, args.seconds, args.rate)
+        result = soak(s, bus, args.seconds, args.rate, warm_up=args.warm_up or warm_up_for(args.rate))
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     text = _report(result, described, started, load)
     print(text)
@@ -135,7 +168,7 @@ def _report(r: Soak, described: str, started: datetime, load: str) -> str:
     rows = "\n".join(
         f"| {n} | {r.start_mib[n]:.1f} | "
         + " | ".join(f"{q[n]:.1f}" for q in r.quarters_mib)
-        + f" | {r.end_mib[n]:.1f} | {r.growth()[n]:+.1f} |"
+        + f" | {r.end_mib[n]:.1f} | {r.growth()[n]:+.1f} | {r.anon_growth()[n]:+.1f} |"
         for n in r.start_mib
     )
     counts = ", ".join(f"{k} {v}" for k, v in sorted(r.statuses.items()))
@@ -145,18 +178,19 @@ def _report(r: Soak, described: str, started: datetime, load: str) -> str:
 `benchmarks/soak.py`, run {started:%Y-%m-%d %H:%M} UTC: the stack of `benchmarks/faults.py` (a router,
 the planner, the Misty and NAO bridges with their simulators at 0.05 of their durations, the decider, the
 recorder; real processes), {r.rate:g} intents a second for both robots, **{r.seconds / 60:.1f} minutes**
-of load after a {WARM_UP:g} s warm-up (the issue asks for 30 minutes; this is what was run). Machine:
+of load after a {r.warm_up:.0f} s warm-up (the issue asks for 30 minutes; this is what was run). Machine:
 {described}; at the end {load}.
 
 - Intents sent {r.sent}: without an outcome {r.silent}, with two {r.doubled}. Outcomes: {counts}.
 - Scripts accepted without a final event: {r.unfinished}; planned scripts no bridge answered:
-  {r.never_reached}. Final errors: {errors} (a script reaching a robot still busy with 8 waiting is
+  {r.never_reached}{"" if r.settled else f" (counted {SETTLE:g} s after the load: not everything was settled by then)"}. Final errors: {errors} (a script reaching a robot still busy with 8 waiting is
   shed, answered `failed` with `overloaded: …`; every behaviour runs for about 3.4 s of pauses).
 - Memory (RSS, MiB): after the warm-up, at each quarter of the load, and at the end once everything
   had settled; flat means the end within {FLAT_MIB:g} MiB of the start: {"flat" if r.flat else "NOT flat"}.
+  "private" is the growth of the private part (`RssAnon`: heap and stacks, no shared library pages).
 
-| process | start | 1/4 | 1/2 | 3/4 | 4/4 | end | growth |
-|---|---|---|---|---|---|---|---|
+| process | start | 1/4 | 1/2 | 3/4 | 4/4 | end | growth | private |
+|---|---|---|---|---|---|---|---|---|
 {rows}
 """
 
