@@ -29,7 +29,7 @@ import tempfile
 import threading
 import time
 from collections import Counter, defaultdict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -82,7 +82,13 @@ def roles(recordings: Path) -> dict[str, Role]:
 class Stack:
     """A router on a fixed loopback port and the services of :func:`roles`, each restartable."""
 
-    def __init__(self, namespace: str, lease_ms: int | None, folder: Path) -> None:
+    def __init__(
+        self,
+        namespace: str,
+        lease_ms: int | None,
+        folder: Path,
+        roles_of: Callable[[Path], dict[str, Role]] | None = None,
+    ) -> None:
         self.namespace = namespace
         self.folder = folder
         self.port = _free_port()
@@ -92,7 +98,7 @@ class Stack:
             zenoh_config = folder / "lease.json5"
             zenoh_config.write_text(f"{{transport: {{link: {{tx: {{lease: {lease_ms}}}}}}}}}\n")
         self.config = replace(self.router.client_config(namespace), zenoh_config=zenoh_config)
-        self.roles = roles(folder / "recordings")
+        self.roles = (roles_of or roles)(folder / "recordings")
         self.running: dict[str, ServiceProcess] = {}
 
     def start(self, name: str) -> ServiceProcess:
@@ -224,10 +230,10 @@ class Ledger:
 
 
 class Sender:
-    """Publishes an intent for both robots every ``1/rate`` s from a thread of its own, until stopped."""
+    """Publishes an intent for ``robots`` (both) every ``1/rate`` s from a thread of its own, until stopped."""
 
-    def __init__(self, bus: Bus, ledger: Ledger, rate: float) -> None:
-        self.bus, self.ledger, self.period = bus, ledger, 1.0 / rate
+    def __init__(self, bus: Bus, ledger: Ledger, rate: float, robots: tuple[str, ...] = ROBOTS) -> None:
+        self.bus, self.ledger, self.period, self.robots = bus, ledger, 1.0 / rate, robots
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="sender", daemon=True)
 
@@ -243,7 +249,9 @@ class Sender:
         key = self.bus.keys.intent()
         next_at = time.monotonic()
         while not self._stop.is_set():
-            intent = Intent(origin=self.bus.origin, intent="instruct", robots=ROBOTS, conditions={"level": 3})
+            intent = Intent(
+                origin=self.bus.origin, intent="instruct", robots=self.robots, conditions={"level": 3}
+            )
             with self.ledger.lock:
                 self.ledger.sent_ns[intent.id] = time.monotonic_ns()
             self.bus.publish(key, intent)  # may wait: the router holds a sender back (congestion BLOCK)
@@ -274,10 +282,12 @@ class Result:
 
 
 @contextmanager
-def stack(namespace: str, lease_ms: int | None) -> Iterator[tuple[Stack, Bus]]:
-    """The whole stack up and a client bus of it, for the block."""
+def stack(
+    namespace: str, lease_ms: int | None, roles_of: Callable[[Path], dict[str, Role]] | None = None
+) -> Iterator[tuple[Stack, Bus]]:
+    """The whole stack (or the services ``roles_of`` names) up and a client bus of it, for the block."""
     with tempfile.TemporaryDirectory(prefix="sar-faults-") as tmp:
-        s = Stack(namespace, lease_ms, Path(tmp))
+        s = Stack(namespace, lease_ms, Path(tmp), roles_of)
         try:
             for name in s.roles:
                 s.start(name)
@@ -287,13 +297,22 @@ def stack(namespace: str, lease_ms: int | None) -> Iterator[tuple[Stack, Bus]]:
             s.close()
 
 
-def inject(s: Stack, bus: Bus, target: str, fault: str, seconds: float, *, rate: float = 5.0) -> Result:
-    """Send intents, do ``fault`` (``kill`` or ``stop``) to ``target`` (a role, or ``router``) for
-    ``seconds``, bring it back, keep sending a moment more, then count what is owed."""
+def inject(
+    s: Stack,
+    bus: Bus,
+    target: str,
+    fault: str,
+    seconds: float,
+    *,
+    rate: float = 5.0,
+    robots: tuple[str, ...] = ROBOTS,
+) -> Result:
+    """Send intents for ``robots``, do ``fault`` (``kill`` or ``stop``) to ``target`` (a role, or
+    ``router``) for ``seconds``, bring it back, keep sending a moment more, then count what is owed."""
     ledger = Ledger()
     ledger.watch(bus)
     wait_subscribed(bus)
-    with Sender(bus, ledger, rate):
+    with Sender(bus, ledger, rate, robots):
         time.sleep(FLOW)  # a steady flow before the fault (the flow is the test's clock, not a wait)
         began = time.monotonic_ns()
         if target == "router":
@@ -308,7 +327,7 @@ def inject(s: Stack, bus: Bus, target: str, fault: str, seconds: float, *, rate:
             os.kill(s.pid(target), signal.SIGCONT)
         ended = time.monotonic_ns()
         time.sleep(FLOW)
-    for robot in ROBOTS:  # what still waits on the robots is cancelled: every accepted script ends soon
+    for robot in robots:  # what still waits on the robots is cancelled: every accepted script ends soon
         bus.publish(bus.keys.cancel(robot), Cancel(origin=bus.origin, robot=robot, reason="fault over"))
     wait_until(ledger.settled, timeout=SETTLE)
     ledger.close()
