@@ -491,7 +491,7 @@ class Bus:
 
         concrete = "*" not in key and "$" not in key  # then every sample comes on the key itself
 
-        def decoded(handle: Callable[[T, Received], object]) -> Callable[[zenoh.Sample, int], None]:
+        def decoded(handle: Callable[[T, Received], object]) -> Callable[[_Taken, int], None]:
             def deliver(sample: _Taken, received_ns: int) -> None:
                 if not sample.put:
                     return  # nothing in this layout is deleted; a delete is no message

@@ -36,8 +36,14 @@ def test_minutes_at_fifty_intents_a_second_lose_nothing(soaked: Soak) -> None:
 @pytest.mark.slow
 @pytest.mark.soak
 def test_minutes_at_fifty_intents_a_second_keep_every_services_memory_flat(soaked: Soak) -> None:
-    # Longer runs are not flat yet (benchmarks/results/soak.md: the bridges grow from about the fifth
-    # minute on). Four minutes held it twice (load average near 15); one 3-minute run beside other test
-    # runs (load average near 20) saw the recorder grow 24 MiB.
+    # What grew before: a subscriber that fell behind (the bridges and the recorder on a busy machine)
+    # kept Zenoh's ~64 KiB receive batch alive per queued message, so a full 1,024-message queue held
+    # about 50 MiB; and a journal's compaction every few minutes made a 13.7 MiB heap peak that RSS kept.
+    # Both are fixed at their root, each with a unit test that fails on the old code (tests/test_bus.py,
+    # tests/test_delivery.py). Three minutes cannot always tell the old code from the new: on a calm
+    # machine nothing falls behind, and the first compaction comes after 5.5 minutes at this rate. What
+    # holds for the new code in these minutes, on a busy machine too, is the flatness below: the
+    # duplicate-id memories still filling add about 2 MB (benchmarks/results/soak.md runs 30 minutes
+    # past a warm-up that fills them).
     growth = soaked.growth()
     assert all(g <= FLAT_MIB for g in growth.values()), f"RSS growth, MiB: {growth}"
