@@ -552,6 +552,8 @@ def test_a_reload_forgets_the_behaviours_the_old_models_made(reloading, models: 
     def described() -> str:
         sent = client.intent("instruct")
         assert client.outcome_of(sent.id).status == "planned"
+        # the script comes on its own key: it may reach this subscriber after the outcome does
+        assert wait_until(lambda: client.scripts_of(sent.id)), client.outcomes
         [script] = client.scripts_of(sent.id)
         return script.description
 

@@ -255,7 +255,11 @@ def test_on_every_robot_a_script_takes_the_head_from_a_reaction_on_time_and_the_
         "preempted",
     ]
     look = next(t for t, e in log if isinstance(e, ActionEvent) and e.index == 0 and e.status == "started")
-    assert look - submitted < 0.05, (
+    # on time: within the start bound each robot is held to beside the others (tests/test_compare.py):
+    # 50 ms for the first two; a robot added since, 150 ms (Reachy Mini's start is a round trip to its
+    # daemon's process, which waits for a core on a busy machine)
+    on_time = 0.05 if entry.name in ("misty", "nao") else 0.15
+    assert look - submitted < on_time, (
         f"the script's first look went out {1000 * (look - submitted):.1f} ms late"
     )
     finished = next(t for t, e in log if isinstance(e, ScriptEvent) and e.status == "finished")
