@@ -256,8 +256,8 @@ def test_on_every_robot_a_script_takes_the_head_from_a_reaction_on_time_and_the_
     ]
     look = next(t for t, e in log if isinstance(e, ActionEvent) and e.index == 0 and e.status == "started")
     # on time: within the start bound each robot is held to beside the others (tests/test_compare.py):
-    # 50 ms for the first two; a robot added since, 150 ms (Reachy Mini's start is a round trip to its
-    # daemon's process, which waits for a core on a busy machine)
+    # 50 ms for the first two; a robot added since, 150 ms (one driven through a vendor daemon starts a
+    # move with a round trip to that process, which waits for a core on a busy machine)
     on_time = 0.05 if entry.name in ("misty", "nao") else 0.15
     assert look - submitted < on_time, (
         f"the script's first look went out {1000 * (look - submitted):.1f} ms late"
