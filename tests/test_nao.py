@@ -9,6 +9,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import AsyncIterator, Callable, Iterator
 from concurrent.futures import Future
@@ -824,6 +825,19 @@ class Bridged:
 FINAL = (*TERMINAL, "interrupted")
 
 
+def qi_session(url: str, timeout: float = 10.0, tries: int = 3) -> Any:
+    """A qi session connected to ``url``. qi's connect has no timeout of its own, and one to the
+    two-thread simulator was seen blocking forever: each try gets ``timeout`` seconds on a thread."""
+    for _ in range(tries):
+        session = qi.Session()
+        attempt = threading.Thread(target=session.connect, args=(url,), daemon=True)
+        attempt.start()
+        attempt.join(timeout)
+        if not attempt.is_alive() and session.isConnected():
+            return session
+    raise AssertionError(f"no qi session to {url} in {tries} tries of {timeout} s")
+
+
 @contextmanager
 def bridged(url: str) -> Iterator[Bridged]:
     """A router, the bridge process connected to ``url``, and a bus client following its events; the
@@ -836,8 +850,7 @@ def bridged(url: str) -> Iterator[Bridged]:
             ),
             Bus("test", router.client_config("nao-test", "tester")) as bus,
         ):
-            session = qi.Session()
-            session.connect(url)
+            session = qi_session(url)
             try:
                 b = Bridged(bus, session.service("SARSimulator"), session)
                 bus.subscribe(bus.keys.event("nao"), Event, lambda e, _: b.events.append(e))
