@@ -24,7 +24,7 @@ COPY shared/ shared/
 COPY services/ services/
 COPY sar/ sar/
 COPY hddl/ hddl/
-RUN pip install -e . "reachy-mini>=1.13,<1.14" \
+RUN pip install -e ".[reachy-sim]" \
     && useradd --system --uid 10001 --home-dir /app sar \
     && mkdir /data \
     && chown sar /data

@@ -3,6 +3,11 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# Reachy Mini's daemon (the vendor's own, the Reachy bridge's simulated robot) in an environment of its own:
+# its package brings about thirty dependencies sar does not use (services/reachy_bridge/simulator/daemon.py)
+REACHY_VENV := .venv-reachy
+REACHY_STAMP := $(REACHY_VENV)/.installed
+REACHY_DAEMON := reachy-mini>=1.13,<1.14
 
 .PHONY: up test test-fast fuzz lint bench clean
 
@@ -27,7 +32,13 @@ system-deps:
 		apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends $$missing; \
 	fi
 
-$(STAMP): pyproject.toml | system-deps
+$(REACHY_STAMP): Makefile | system-deps
+	test -x $(REACHY_VENV)/bin/python || $(PY) -m venv $(REACHY_VENV)
+	$(REACHY_VENV)/bin/python -m pip install -q --upgrade pip
+	$(REACHY_VENV)/bin/python -m pip install -q '$(REACHY_DAEMON)'
+	touch $(REACHY_STAMP)
+
+$(STAMP): pyproject.toml $(REACHY_STAMP) | system-deps
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[test,bench]'
@@ -83,4 +94,4 @@ bench-report: $(STAMP)  # docs/benchmarks.md from benchmarks/results/*.md
 	$(BIN)/python benchmarks/report.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(REACHY_VENV) .pytest_cache .ruff_cache

@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
+from sar import robots
+
 # `make test` runs hypothesis's defaults ("full"); `make test-fast` passes --hypothesis-profile=fast, a
 # quarter of the examples (tests/fuzzing.py's SHORT runs scale with it). Both are derandomized where
 # tests/fuzzing.py says so; neither changes what a test asserts.
@@ -57,3 +59,29 @@ def session_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
 @pytest.fixture
 def ipc2020() -> Path:
     return need(IPC2020)
+
+
+# Under `--dist loadfile` a worker takes a whole file at a time. The files that take longest start first, so
+# that no worker is handed a long one when the others are nearly done (longest-first scheduling): each robot's
+# own file (it drives its simulated robot in real time), then the others that took longest in the quick tier
+# on a quiet 2-core machine (`--durations=0`, summed by file). A file not named keeps its place after these.
+# Only the order of files changes, never a test.
+LONGEST_FIRST = (
+    *(f"test_{name}.py" for name in robots.names()),
+    "test_reactive_stack.py",
+    "test_introspection.py",
+    "test_robot_bridge.py",
+    "test_accounting.py",
+    "test_robots.py",
+    "test_entry_config.py",
+    "test_tea.py",
+    "test_security.py",
+    "test_planner_service.py",
+    "test_http_guard.py",
+    "test_recorder.py",
+)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    rank = {name: place for place, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each file's own order kept

@@ -46,6 +46,7 @@ from shared.messages import (
 )
 from shared.script_runner import ScriptRunner
 from shared.testing import (
+    WAIT_TIMEOUT,
     ServiceProcess,
     run_service,
     start_router,
@@ -259,10 +260,10 @@ class Rig:
         assert times, f"no {status} for action {index}: {self.events}"
         return times[0]
 
-    async def until(self, check: Callable[[], object], timeout: float = 5.0) -> None:
+    async def until(self, check: Callable[[], object], timeout: float = WAIT_TIMEOUT) -> None:
         assert await wait_until_async(check, timeout), f"timed out; events: {self.events}"
 
-    async def run(self, s: ActionScript, timeout: float = 10.0) -> str:
+    async def run(self, s: ActionScript, timeout: float = WAIT_TIMEOUT) -> str:
         self.runner.submit(s)
         await self.until(lambda: self.status(s.id), timeout)
         return str(self.status(s.id))
@@ -515,8 +516,7 @@ def test_the_simulated_robots_speak_at_one_rate() -> None:
 
 def test_the_simulator_takes_its_time_like_naoqi() -> None:
     with SimulatedNao(scale=1.0) as nao:
-        session = qi.Session()
-        session.connect(nao.url)
+        session = qi_session(nao.url)
         try:
             motion, leds = session.service("ALMotion"), session.service("ALLeds")
             motion.wakeUp()
@@ -717,7 +717,7 @@ def test_the_bridge_process_keeps_serving_through_a_lost_session() -> None:
                     ]
                     return next((s for s in found if s in TERMINAL), None)
 
-                def send(s: ActionScript, timeout: float = 10.0) -> str:
+                def send(s: ActionScript, timeout: float = WAIT_TIMEOUT) -> str:
                     bus.publish(bus.keys.script("nao"), s)
                     assert wait_until(lambda: status(s.id), timeout), f"{events}\n{bridge.output()}"
                     return str(status(s.id))
@@ -727,7 +727,7 @@ def test_the_bridge_process_keeps_serving_through_a_lost_session() -> None:
                     assert isinstance(caps, Capabilities), caps
                     return caps
 
-                def send_until_finished(*actions: Action, timeout: float = 10.0) -> None:
+                def send_until_finished(*actions: Action, timeout: float = WAIT_TIMEOUT) -> None:
                     """Until the bridge has (re)connected, its actions fail at once, naming why."""
                     deadline = time.monotonic() + timeout
                     while send(script(*actions, id=f"try-{time.monotonic_ns()}")) != "finished":
@@ -752,8 +752,7 @@ def test_the_bridge_process_keeps_serving_through_a_lost_session() -> None:
                 sim = start_simulator(port, config)
                 send_until_finished(Action("SetEyes", ("happy",)))
                 # nothing is sent twice: the phrase cut off by the loss is not said by the robot that came back
-                watcher = qi.Session()
-                watcher.connect(f"tcp://127.0.0.1:{port}")
+                watcher = qi_session(f"tcp://127.0.0.1:{port}")
                 try:
                     received = watcher.service("SARSimulator").calls()
                 finally:

@@ -16,12 +16,14 @@ import time
 from collections.abc import Iterator
 from contextlib import AsyncExitStack
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from sar import robots as registry
 from services.perception.sdk import Perception, PerceptionError
+from services.reactive.rules import RULES_FILE, load_rules
 from shared.bus import Bus, Received
 from shared.messages import (
     Action,
@@ -168,28 +170,47 @@ def test_percepts_become_reactions_that_live_beside_a_script_and_stop_with_a_can
         assert len(ends) == len(set(ends))
 
 
+def quick_idle_rules(folder: Path) -> Path:
+    """The shipped rules with the idle spells four times shorter (motion after 1 s, a blink after 0.5 s):
+    the same rules, so that the quiet spells they wait for come in seconds, not tens of seconds."""
+    text = RULES_FILE.read_text(encoding="utf-8")
+    for shipped, quick in (("after-s = 4.0", "after-s = 1.0"), ("after-s = 2.0", "after-s = 0.5")):
+        assert text.count(shipped) == 1, f"{RULES_FILE} changed: {shipped!r}"
+        text = text.replace(shipped, quick)
+    quick_rules = folder / "rules.toml"
+    quick_rules.write_text(text, encoding="utf-8")
+    return quick_rules
+
+
 def test_the_simulated_user_alone_makes_the_robot_follow_gaze_backchannel_move_and_blink_when_idle(
-    router: RouterProcess,
+    router: RouterProcess, tmp_path: Path
 ) -> None:
     config = router.client_config("t-reactive-sim", instance="pytest")
+    rules = str(quick_idle_rules(tmp_path))
     with (
         run_service(
             "services.simrobot", "--robot", "nao", config=replace(config, instance="r1"), ready="simrobot"
         ),
         run_service(
-            "services.reactive", "--robot", "nao", config=replace(config, instance="x1"), ready="reactive"
+            "services.reactive",
+            *("--robot", "nao", "--rules", rules),
+            config=replace(config, instance="x1"),
+            ready="reactive",
         ),
         Bus("test", config) as bus,
     ):
         watch = Watch(bus, "nao")
         wait_subscribed(bus)
-        args = ("--seed", "3", "--rate", "10", "--no-warm-up")
+        args = ("--seed", "7", "--rate", "10", "--no-warm-up")  # a seed whose user talks and looks soon
         with run_service("services.perception", *args, config=replace(config, instance="p1")) as perception:
             behaviours = lambda: {e.behaviour for e in watch.of("completed")}  # noqa: E731
             wanted = {"gaze-following", "backchannel", "idle-motion", "blink"}
             assert wait_until(lambda: wanted <= behaviours(), timeout=40), (behaviours(), perception.output())
-        timed = {"idle-motion", "blink"}  # fired by a quiet spell, not by a percept
-        assert all(a.trigger for a, _ in watch.reactions if a.behaviour not in timed)
+        # a percept is named as the trigger of every reaction but the timed ones (a quiet spell, speech
+        # going on), which the clock fires
+        timed = {r.name for r in load_rules(RULES_FILE).rules if r.on in ("idle", "speaking")}
+        assert timed == {"idle-motion", "idle-blink", "nod-along"}
+        assert all(a.trigger for a, _ in watch.reactions if a.rule not in timed)
         assert {a.actionList for a, _ in watch.reactions if a.behaviour == "blink"} == {
             (Action("Blink", ()),)
         }

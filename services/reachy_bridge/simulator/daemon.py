@@ -6,6 +6,10 @@
 It runs ``reachy-mini-daemon --mockup-sim --headless --no-media`` (no physics, no display, no camera or
 audio; the pose follows the commands) with ``--no-preload-datasets --dataset-update-interval 0`` (nothing
 fetched), through ``vendor.py`` (no telemetry, no mDNS). It takes about 10 s to come up on two cores.
+
+The daemon runs in an environment of its own where there is one (:func:`daemon_python`): the vendor's
+package brings about thirty dependencies (numpy, onnxruntime, fastapi, rich ...) that sar's processes do not
+use, and one of them costs each of them start-up time (structlog imports rich wherever it is installed).
 """
 
 from __future__ import annotations
@@ -26,6 +30,21 @@ from services.reachy_bridge.simulator.vendor import QUIET_ENV
 
 READY_TIMEOUT: Final = 90.0
 STOP_TIMEOUT: Final = 15.0
+SOURCE_ROOT: Final = Path(__file__).resolve().parents[3]  # the folder that holds ``services/``
+OWN_ENVIRONMENT: Final = SOURCE_ROOT / ".venv-reachy" / "bin" / "python"  # made by the Makefile
+DAEMON_PYTHON_ENV: Final = "SAR_REACHY_DAEMON_PYTHON"
+
+
+def daemon_python() -> str:
+    """The interpreter that runs the daemon: ``$SAR_REACHY_DAEMON_PYTHON``, else the daemon's own
+    environment beside the sources (``.venv-reachy``, which ``make`` installs), else this one (an
+    environment with ``reachy-mini`` installed beside sar, as in the container image)."""
+    chosen = os.environ.get(DAEMON_PYTHON_ENV)
+    if chosen:
+        return chosen
+    return str(OWN_ENVIRONMENT) if OWN_ENVIRONMENT.exists() else sys.executable
+
+
 MOCKUP: Final = (
     "--mockup-sim",
     "--headless",
@@ -80,11 +99,15 @@ class Daemon:
             "WARNING",
         ]
         self._out = open(self.log, "a") if self.log else None  # noqa: SIM115 - closed in stop()
+        python = daemon_python()
+        # another environment does not have sar installed: it finds vendor.py (stdlib and reachy_mini only)
+        # through the sources
+        path = os.pathsep.join(filter(None, [str(SOURCE_ROOT), os.environ.get("PYTHONPATH")]))
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "services.reachy_bridge.simulator.vendor", *args],
+            [python, "-m", "services.reachy_bridge.simulator.vendor", *args],
             stdout=self._out or subprocess.DEVNULL,
             stderr=subprocess.STDOUT if self._out else subprocess.DEVNULL,
-            env={**os.environ, **QUIET_ENV},
+            env={**os.environ, **QUIET_ENV, **({"PYTHONPATH": path} if python != sys.executable else {})},
             start_new_session=True,  # a Ctrl-C meant for the caller reaches it through stop()
         )
         try:
