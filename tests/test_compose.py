@@ -298,7 +298,7 @@ def test_a_router_with_that_config_carries_messages_between_role_clients_only(tm
 def test_the_image_is_python_3_11_slim_with_the_project_installed() -> None:
     text = (ROOT / "Dockerfile").read_text()
     assert re.search(r"^FROM python:3\.11-slim$", text, re.M)
-    assert re.search(r"^RUN pip install -e \.", text, re.M)
+    assert re.search(r"^RUN pip install -e \"?\.", text, re.M)  # the project, with or without extras
     for source in re.findall(r"^COPY (.+) \S+$", text, re.M):
         for part in source.split():
             assert (ROOT / part).exists(), f"COPY {part}: not in the checkout"

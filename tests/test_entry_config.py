@@ -11,12 +11,12 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from shared.config import BusConfig, ConfigError
+from shared.testing import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSING = "/nonexistent/sar/zenoh.json5"
@@ -137,10 +137,8 @@ def test_sar_up_listens_where_sar_zenoh_listen_says(tmp_path: Path) -> None:
             stderr=err,
         )
         try:
-            deadline = time.monotonic() + 30
-            while "started recorder" not in stderr.read_text() and time.monotonic() < deadline:
-                assert up.poll() is None, stderr.read_text()
-                time.sleep(0.05)
+            wait_until(lambda: "started recorder" in stderr.read_text() or up.poll() is not None)
+            assert up.poll() is None, stderr.read_text()
         finally:
             up.send_signal(signal.SIGTERM)
             up.wait(30)

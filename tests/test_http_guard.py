@@ -22,6 +22,7 @@ import pytest
 from shared import http_guard
 from shared.bus import Bus, Received, open_router
 from shared.messages import ScriptEvent
+from shared.testing import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 TOKEN = "x" * 40
@@ -170,9 +171,7 @@ def test_an_exposed_bridge_takes_a_script_with_its_token_only_and_no_cross_origi
     taken = httpx.post(f"{url}/script", json=SCRIPT, headers=auth, timeout=5)
     assert taken.status_code == 202, taken.text
     script_id = taken.json()["script_id"]
-    deadline = time.monotonic() + 10
-    while script_id not in seen and time.monotonic() < deadline:
-        time.sleep(0.05)
+    assert wait_until(lambda: script_id in seen), seen
     assert set(seen) == {script_id}  # the refused ones never reached the robot
 
 

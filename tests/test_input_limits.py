@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import os
 import threading
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -28,7 +26,7 @@ from shared.messages import (
     decode,
     encode,
 )
-from shared.testing import ServiceProcess
+from shared.testing import ServiceProcess, wait_subscribed, wait_until
 
 ORIGIN = Origin(service="test", instance="limits")
 MARK = "zq-echo-marker"  # appears in each oversize input: it must not come back
@@ -195,7 +193,7 @@ def test_the_planner_answers_every_over_limit_intent_shortly_and_goes_on_plannin
             bus.subscribe_raw(bus.keys.error("planner"), on_any)
             stand_in_robot(bus)  # misty is alive: the good intent is planned, not undeliverable
             wait_addressed(bus)
-            time.sleep(0.5)
+            wait_subscribed(bus)
             bad = [data for _, data, kind, _ in CASES if kind is Intent]
             for data in bad:
                 bus.publish_raw(bus.keys.intent(), RawSample(data))
@@ -219,15 +217,6 @@ def test_the_planner_answers_every_over_limit_intent_shortly_and_goes_on_plannin
             assert "Traceback" not in planner.output() and "RecursionError" not in planner.output()
 
 
-def wait_until(check: Callable[[], bool], timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if check():
-            return True
-        time.sleep(0.02)
-    return check()
-
-
 def rss_mib() -> float:
     return int(Path(f"/proc/{os.getpid()}/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
@@ -237,7 +226,7 @@ def test_a_bus_told_of_ever_new_keys_stays_flat_and_still_delivers_on_each() -> 
         got: list[Cancel] = []
         late = f"r{limits.MAX_KEYS_REMEMBERED + 50}"
         bus.subscribe(bus.keys.cancel(late), Cancel, lambda c, _: got.append(c))
-        time.sleep(0.3)
+        wait_subscribed(bus)
         for i in range(limits.MAX_KEYS_REMEMBERED + 100):  # past the declared publishers
             bus.publish(bus.keys.cancel(f"r{i}"), Cancel(origin=bus.origin, robot=f"r{i}"))
         assert wait_until(lambda: len(got) == 1) and got[0].robot == late

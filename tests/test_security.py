@@ -24,7 +24,7 @@ import sys
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -50,21 +50,12 @@ from shared.messages import (
     ScriptEvent,
     StateUpdate,
 )
-from shared.testing import ServiceProcess
+from shared.testing import ServiceProcess, wait_until
 
 ROBOTS = tuple(registry.names())
 
 ROOT = Path(__file__).resolve().parents[1]
 NS = f"t-sec-{os.getpid()}"
-
-
-def wait_until(check: Callable[[], bool], timeout: float = 10.0, tick: float = 0.02) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if check():
-            return True
-        time.sleep(tick)
-    return check()
 
 
 @dataclass
