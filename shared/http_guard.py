@@ -25,17 +25,18 @@ import hmac
 import ipaddress
 import os
 from collections.abc import Awaitable, Callable, Mapping
-from typing import Final
+from typing import TYPE_CHECKING, Final
 
-from aiohttp import web
+if TYPE_CHECKING:  # aiohttp is imported where a guard is made: checking an address needs none of it
+    from aiohttp import web
 
 TOKEN_ENV: Final = "SAR_HTTP_TOKEN"
 MIN_TOKEN: Final = 16
 SAME_SITE: Final = frozenset({"same-origin", "none"})  # none: typed in the address bar, a bookmark
 _LOCAL_NAMES: Final = frozenset({"localhost", "localhost.localdomain"})
 
-Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
-Middleware = Callable[[web.Request, Handler], Awaitable[web.StreamResponse]]
+Handler = Callable[["web.Request"], Awaitable["web.StreamResponse"]]
+Middleware = Callable[["web.Request", Handler], Awaitable["web.StreamResponse"]]
 READ_ONLY: Final = frozenset({"GET", "HEAD"})
 
 
@@ -89,6 +90,8 @@ def guard(
     ``cookie``: the name of the cookie that may carry the token (a page's; ``/?token=`` sets it).
     ``bodies``: the content types a request that changes something may have, by path, ``"*"`` for every
     other path (none given: any)."""
+    from aiohttp import web
+
     loopback = is_loopback(host)
 
     @web.middleware

@@ -52,10 +52,9 @@ import threading
 from collections.abc import Callable
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
-from typing import Final, Protocol, TypeVar
+from typing import TYPE_CHECKING, Final, Protocol, TypeVar
 
 import msgspec
-from aiohttp import web
 
 from shared import http_guard, logs
 from shared.bus import Bus, BusError, Received
@@ -81,6 +80,9 @@ from shared.paper_script import is_message, read_script
 from shared.reactive_arbiter import Arbiter
 from shared.robots import RobotEntry
 from shared.script_runner import Driver, ScriptRunner
+
+if TYPE_CHECKING:  # imported by the HTTP endpoint when there is one (a third of a bridge's start-up)
+    from aiohttp import web
 
 RESTARTED: Final = (
     "bridge restarted: the bridge stopped while this script was accepted or running; "
@@ -446,6 +448,8 @@ class RobotBridge:
 
     # ---- HTTP --------------------------------------------------------------------------------------
     async def _start_http(self, host: str, port: int) -> None:
+        from aiohttp import web
+
         http_guard.check_exposure(host)  # a bridge made in code, not from --http, is held to it too
         app = web.Application(
             middlewares=[http_guard.guard(host, http_guard.token_from())],
@@ -463,6 +467,8 @@ class RobotBridge:
         await web.TCPSite(self._http, host, port).start()
 
     async def _http_script(self, request: web.Request) -> web.Response:
+        from aiohttp import web
+
         body = await request.read()
         try:
             script = read_script(body, origin=self.bus.origin, robot=self.robot)
@@ -473,6 +479,8 @@ class RobotBridge:
         return web.json_response({"script_id": script.id, "intent_id": script.intent_id}, status=202)
 
     async def _http_cancel(self, request: web.Request) -> web.Response:
+        from aiohttp import web
+
         body = await request.read() or b"{}"
         try:
             if is_message(body):
@@ -486,6 +494,8 @@ class RobotBridge:
         return web.json_response({"cancel_id": cancel.id}, status=202)
 
     async def _http_capabilities(self, _: web.Request) -> web.Response:
+        from aiohttp import web
+
         return web.Response(body=encode(self.capabilities()), content_type="application/json")
 
 
