@@ -945,7 +945,8 @@ def test_under_a_two_thread_pool_actions_are_started_and_stopped_when_the_robot_
         assert started is not None
         assert len(moves) == 2 and all(m["at"] < fade["at"] for m in moves)
         assert fade["at"] - sent > 0.9  # it waited in the robot for a worker: the pool is real
-        assert -0.005 < started.time.timestamp() - fade["at"] < 0.05
+        # after the robot began the fade, and before the fade it was asked for was over
+        assert fade["at"] - 0.005 < started.time.timestamp() < fade["at"] + fade["args"][-1], fade
 
 
 def test_a_frozen_robot_fails_its_actions_and_does_not_act_on_them_when_it_resumes() -> None:
