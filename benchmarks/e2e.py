@@ -163,8 +163,9 @@ def sustained_phase(bus: Bus, tally: Tally, rate: float, seconds: float) -> dict
 
 
 def planner_share(planner: ServiceProcess, ids: set[str]) -> dict[str, dict[str, float]]:
-    """The planner's own account of these intents: time queued in its bus worker, time to plan and publish."""
-    queued, plan = [], []
+    """The planner's own account of these intents: time queued in its bus worker, time to plan and publish,
+    and from the intent's arrival in the planner's Zenoh callback until its script was put."""
+    queued, plan, script = [], [], []
     for line in planner.output().splitlines():
         try:
             entry = json.loads(line)
@@ -173,7 +174,9 @@ def planner_share(planner: ServiceProcess, ids: set[str]) -> dict[str, dict[str,
         if entry.get("intent_id") in ids and "plan_us" in entry:
             queued.append(entry["queued_us"] / 1000)
             plan.append(entry["plan_us"] / 1000)
-    return {"queued": stats(queued), "plan+publish": stats(plan)}
+            if "script_us" in entry:
+                script.append(entry["script_us"] / 1000)
+    return {"queued": stats(queued), "plan+publish": stats(plan), "arrival→script put": stats(script)}
 
 
 def stats(ms: list[float]) -> dict[str, float]:

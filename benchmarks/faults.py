@@ -100,10 +100,11 @@ class Stack:
         self.config = replace(self.router.client_config(namespace), zenoh_config=zenoh_config)
         self.roles = (roles_of or roles)(folder / "recordings")
         self.running: dict[str, ServiceProcess] = {}
+        self.env: dict[str, str] = {}  # more environment for every service (soak.py's memory profile)
 
     def start(self, name: str) -> ServiceProcess:
         role = self.roles[name]
-        env = {"SAR_STATE_DIR": str(self.folder / "state")}  # the journals: this run's own
+        env = {"SAR_STATE_DIR": str(self.folder / "state"), **self.env}  # the journals: this run's own
         process = ServiceProcess(
             role.module,
             role.args,
@@ -283,11 +284,16 @@ class Result:
 
 @contextmanager
 def stack(
-    namespace: str, lease_ms: int | None, roles_of: Callable[[Path], dict[str, Role]] | None = None
+    namespace: str,
+    lease_ms: int | None,
+    roles_of: Callable[[Path], dict[str, Role]] | None = None,
+    env: dict[str, str] | None = None,
 ) -> Iterator[tuple[Stack, Bus]]:
-    """The whole stack (or the services ``roles_of`` names) up and a client bus of it, for the block."""
+    """The whole stack (or the services ``roles_of`` names) up and a client bus of it, for the block;
+    ``env`` is more environment for every service."""
     with tempfile.TemporaryDirectory(prefix="sar-faults-") as tmp:
         s = Stack(namespace, lease_ms, Path(tmp), roles_of)
+        s.env = dict(env or {})
         try:
             for name in s.roles:
                 s.start(name)

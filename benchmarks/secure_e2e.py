@@ -222,8 +222,8 @@ def markdown(result: dict[str, object], args: argparse.Namespace) -> str:
         lost = result[name]["lost"]  # type: ignore[index]
         return f"| {name} | {s.get('n', 0)} | {s.get('p50', '-')} | {s.get('p90', '-')} | {s.get('p99', '-')} | {s.get('max', '-')} | {lost} |"
 
-    def share(name: str) -> str:
-        p = result[name]["planner"]["plan+publish"]  # type: ignore[index]
+    def share(name: str, part: str = "plan+publish") -> str:
+        p = result[name]["planner"][part]  # type: ignore[index]
         return f"{name}: p50 {p.get('p50', '-')} ms, p99 {p.get('p99', '-')} ms"
 
     tls = result["tls+acl planner"]["received"]  # type: ignore[index]
@@ -252,6 +252,9 @@ planner); `planner`: the real planner service. `tcp`: plain TCP router, no authe
 {row("tls+acl planner")}
 
 The planner's own plan + publish (from its log): {share("tcp planner")}; {share("tls+acl planner")}.
+Inside the planner, from the intent's arrival in its Zenoh callback until its script was put (decoding,
+the duplicate check and its journal line, limits, planning, encoding): {share("tcp planner", "arrival→script put")};
+{share("tls+acl planner", "arrival→script put")}. The rest of the path above the floor is outside the planner's code.
 
 Reproduce (nice'd on a shared machine): `nice .venv/bin/python benchmarks/secure_e2e.py --count {args.count} --interval-ms {args.interval_ms:g} --write`
 """

@@ -151,10 +151,39 @@ def main(argv: list[str] | None = None) -> int:
         help="seconds of load before the first reading (default: until the bounded memories are full)",
     )
     parser.add_argument("--write", action="store_true", help="write benchmarks/results/soak.md")
+    parser.add_argument(
+        "--profile",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="trace every service's Python heap, snapshots into DIR (benchmarks/memprofile; slows them)",
+    )
+    parser.add_argument("--profile-every", type=float, default=60.0, help="seconds between snapshots")
+    parser.add_argument(
+        "--profile-only",
+        default="",
+        metavar="NAMES",
+        help="with --profile: trace only these (comma-separated)",
+    )
+    parser.add_argument(
+        "--profile-light",
+        action="store_true",
+        help="with --profile: no tracemalloc, only RSS, glibc's heap and the bus queues every so often",
+    )
     args = parser.parse_args(argv)
     described = machine.describe()
     started = datetime.now(UTC)
-    with stack("soak-bench", lease_ms=None) as (s, bus):
+    env = {}
+    if args.profile is not None:
+        root = Path(__file__).resolve().parents[1]
+        env = {
+            "PYTHONPATH": os.pathsep.join([str(root), str(Path(__file__).parent / "memprofile")]),
+            "SAR_MEMPROFILE_DIR": str(args.profile.resolve()),
+            "SAR_MEMPROFILE_EVERY": str(args.profile_every),
+            "SAR_MEMPROFILE_ONLY": args.profile_only,
+            **({"SAR_MEMPROFILE_LIGHT": "1"} if args.profile_light else {}),
+        }
+    with stack("soak-bench", lease_ms=None, env=env) as (s, bus):
         result = soak(s, bus, args.seconds, args.rate, warm_up=args.warm_up or warm_up_for(args.rate))
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     text = _report(result, described, started, load)

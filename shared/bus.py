@@ -64,7 +64,7 @@ import msgspec
 import zenoh
 from zenoh import ext as zenoh_ext
 
-from shared import input_limits, logs
+from shared import heap, input_limits, logs
 from shared.config import BusConfig, first_line, router_config
 from shared.delivery import HEARTBEAT, REPLAY_SAMPLES, REPLAY_WINDOW
 from shared.input_limits import MAX_KEYS_REMEMBERED
@@ -659,10 +659,12 @@ class Bus:
         """Announce this service and block the main thread until SIGINT or SIGTERM; return the signal.
 
         The signals are caught before the announcement, so whoever saw it may stop the service at once.
+        Meanwhile the main thread gives the heap's free pages back every ``heap.TRIM_SECONDS``
+        (``shared/heap.py``): what a burst made the process hold does not stay in its RSS for good.
         """
         with catch_stop() as stop:
             self.announce()
-            return stop.wait()
+            return stop.wait(every=heap.TRIM_SECONDS, then=heap.trim)
 
     def serve_ticking(self, period: float, tick: Callable[[], None], name: str) -> signal.Signals:
         """:meth:`serve`, while a thread named ``name`` calls ``tick()`` every ``period`` seconds: a
@@ -1049,10 +1051,16 @@ class Stop:
         self.signal: signal.Signals | None = None
         self._event = threading.Event()
 
-    def wait(self) -> signal.Signals:
-        """Block until a caught signal arrives; return it."""
+    def wait(self, every: float | None = None, then: Callable[[], object] | None = None) -> signal.Signals:
+        """Block until a caught signal arrives; return it. Meanwhile call ``then()`` every ``every`` s."""
+        due = time.monotonic() + every if every is not None else None
         while not self._event.wait(0.5):  # a timed wait keeps the main thread responsive to signals
-            pass
+            if due is not None and then is not None and time.monotonic() >= due:
+                try:
+                    then()
+                except Exception:
+                    log.exception("periodic work of a serving service failed")
+                due = time.monotonic() + every  # type: ignore[operator]
         assert self.signal is not None
         return self.signal
 

@@ -113,9 +113,9 @@ class IdJournal:
             tmp = path.with_suffix(".tmp")
             tmp.write_text("".join(_line(*line) for line in lines))
             tmp.replace(path)
-        self._file = open(path, "a", encoding="utf-8")  # noqa: SIM115 - closed in close()
+        self._fd: int | None = _append(path)
         if path.stat().st_size and not path.read_bytes().endswith(b"\n"):
-            self._file.write("\n")  # a line cut short by a kill: the next one starts on a line of its own
+            os.write(self._fd, b"\n")  # a line cut short by a kill: the next one starts on a line of its own
         self._written = len(lines)
         self._lock = threading.Lock()  # one line at a time, from whichever worker writes it
 
@@ -144,15 +144,20 @@ class IdJournal:
                 yield id_, detail
 
     def close(self) -> None:
-        with suppress(OSError):
-            self._file.close()
+        with self._lock:
+            fd, self._fd = self._fd, None
+        if fd is not None:
+            with suppress(OSError):
+                os.close(fd)
 
     def _write(self, word: str, id_: str, detail: str) -> None:
+        line = _line(word, time.time(), id_, detail).encode()
         with self._lock:
-            if self._file.closed:  # a late answer from a worker of a bridge closing down
+            if self._fd is None:  # a late answer from a worker of a bridge closing down
                 return
-            self._file.write(_line(word, time.time(), id_, detail))
-            self._file.flush()  # into the kernel at once: a kill -9 right after loses nothing
+            # One write straight into the kernel (no buffer to flush): a kill -9 right after loses
+            # nothing, and the planner's path to an intent's script is a system call shorter.
+            os.write(self._fd, line)
             self._written += 1
             if self._written >= 2 * self.capacity:
                 self._compact()
@@ -160,13 +165,14 @@ class IdJournal:
     def _compact(self) -> None:
         """Keep the file to its last ``capacity`` lines, copied from where they start: read whole and
         parsed, the 2 x ``capacity`` lines made a heap peak (6 MB at 16,384) that a service's RSS kept."""
-        self._file.close()
+        assert self._fd is not None
+        os.close(self._fd)
         tmp = self.path.with_suffix(".tmp")
         with open(self.path, "rb") as old, open(tmp, "wb") as new:
             old.seek(_start_of_last_lines(old, self.capacity))
             shutil.copyfileobj(old, new, _BLOCK)
         tmp.replace(self.path)
-        self._file = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - closed in close()
+        self._fd = _append(self.path)
         self._written = self.capacity
 
 
@@ -179,6 +185,11 @@ def journal_path(namespace: str, service: str, instance: str) -> Path:
     ``$SAR_STATE_DIR`` if set, else the temporary folder."""
     root = os.environ.get("SAR_STATE_DIR") or Path(tempfile.gettempdir()) / f"sar-{os.getuid()}"
     return Path(root) / namespace / f"{service}-{instance}.journal"
+
+
+def _append(path: Path) -> int:
+    """A descriptor writing at the end of ``path`` (created if missing): each write one whole line."""
+    return os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
 
 
 def _line(word: str, when: float, id_: str, detail: str) -> str:

@@ -36,7 +36,7 @@ import contextlib
 import gc
 import os
 import time
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 from pathlib import Path
 from threading import Lock
 from typing import Any
@@ -268,8 +268,11 @@ class PlannerService:
         self.bus.queryable(keys.coverage(), None, self._on_coverage)
 
     # -- planning --
-    def decide(self, intent: Intent) -> tuple[Outcome, list[ActionScript]]:
-        """What becomes of ``intent`` in the current state: its Outcome and, when planned, its scripts."""
+    def decide(
+        self, intent: Intent, send: Callable[[list[ActionScript]], object] | None = None
+    ) -> tuple[Outcome, list[ActionScript]]:
+        """What becomes of ``intent`` in the current state: its Outcome and, when planned, its scripts;
+        ``send`` is given the scripts as soon as they are made, before the outcome (robots start sooner)."""
         robots = tuple(dict.fromkeys(intent.robots or self.robots))
         refusal = self._refusal(intent, robots)
         if refusal:
@@ -287,6 +290,8 @@ class PlannerService:
         except NoBehaviour as err:
             return self._outcome(intent, "no-behaviour", unmet=tuple(err.unmet) or (str(err),)), []
         scripts = self._scripts(intent, behaviour, robots)
+        if send is not None:
+            send(scripts)
         ids = {s.robot: s.id for s in scripts}
         return self._outcome(intent, "planned", scripts=ids, undeliverable=gone), scripts
 
@@ -322,10 +327,12 @@ class PlannerService:
             for robot in robots
         ]
 
-    def _decided(self, intent: Intent) -> tuple[Outcome, list[ActionScript]]:
+    def _decided(
+        self, intent: Intent, send: Callable[[list[ActionScript]], object] | None = None
+    ) -> tuple[Outcome, list[ActionScript]]:
         """:meth:`decide`, with a failure of the planner itself turned into a rejection (one outcome each)."""
         try:
-            return self.decide(intent)
+            return self.decide(intent, send)
         except Exception as err:  # noqa: BLE001 - every intent gets its outcome, even on a planner bug
             log.exception("planning failed", intent=intent.intent)
             return self._rejected(intent, self._shown(f"the planner failed: {type(err).__name__}: {err}")), []
@@ -350,18 +357,25 @@ class PlannerService:
 
     def _serve_intent(self, intent: Intent, received: Received) -> None:
         started = time.time_ns()
+        sent_ns = 0  # when its scripts were put (0: none)
+
+        def send(scripts: list[ActionScript]) -> None:
+            # The scripts first, as soon as they are made: robots start while the outcome is on its way.
+            nonlocal sent_ns
+            for script in scripts:
+                self.bus.publish(self.bus.keys.script(script.robot), script)
+            sent_ns = time.time_ns() if scripts else 0
+
         if intent.id in self._answered.earlier:  # taken before this planner started: replayed to it
             if self._answered.last_word(intent.id) != "taken" or not self._answered.take(intent.id):
                 log.info("intent answered before a restart: not planned again", intent=intent.intent)
                 return
             # The planner before took it and was killed before its outcome went: say so, once.
-            outcome, scripts = self._rejected(intent, CUT_OFF), []
+            outcome = self._rejected(intent, CUT_OFF)
         elif self._answered.take(intent.id):
-            outcome, scripts = self._decided(intent)
+            outcome, _ = self._decided(intent, send)
         else:  # a second copy (a sender's retry, a replay): its first is answered, it is not planned again
-            outcome, scripts = self._rejected(intent, DUPLICATE), []
-        for script in scripts:  # the scripts first: robots start while the outcome is on its way
-            self.bus.publish(self.bus.keys.script(script.robot), script)
+            outcome = self._rejected(intent, DUPLICATE)
         self.bus.publish(self.bus.keys.outcome(), outcome)
         self._answered.mark("answered", intent.id)
         done = time.time_ns()
@@ -370,7 +384,12 @@ class PlannerService:
             intent=intent.intent,
             queued_us=max(0, started - received.received_ns) // 1000,  # waiting in the bus worker's queue
             plan_us=(done - started) // 1000,  # decided and published
-            **_given(scripts=outcome.scripts, unmet=outcome.unmet, reason=outcome.reason),
+            **_given(
+                script_us=sent_ns and (sent_ns - received.received_ns) // 1000,  # its arrival → scripts put
+                scripts=outcome.scripts,
+                unmet=outcome.unmet,
+                reason=outcome.reason,
+            ),
         )
 
     def _on_shed_intent(self, raw: msgspec.Raw, received: Received) -> None:
