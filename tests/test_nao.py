@@ -423,6 +423,20 @@ def test_speech_completes_when_the_say_future_does_and_queues_behind_speech() ->
     run(body())
 
 
+def test_speech_spoken_to_its_end_leaves_no_waiter_for_its_events_behind() -> None:
+    # Each SayText asks for the next TextStarted, TextDone and TextInterrupted. Speech that is not
+    # stopped never raises TextInterrupted: its waiter (a future, and the asyncio future wrapping it)
+    # was kept until one came, one more a sentence (the NAO bridge's memory grew all through a soak).
+    async def body() -> None:
+        async with rig() as r:
+            for n in range(20):
+                assert await r.run(script(Action("SayText", ("Hi.",)), id=f"s{n}")) == "finished"
+            waiting = {name: len(futures) for name, futures in r.client._waiting.items()}
+            assert all(count <= 1 for count in waiting.values()), waiting
+
+    run(body())
+
+
 def test_cancel_stops_speech_and_motion_at_once() -> None:
     async def body() -> None:
         async with rig(scale=1.0) as r:

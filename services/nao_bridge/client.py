@@ -33,7 +33,7 @@ import contextlib
 import threading
 import weakref
 from collections.abc import Callable
-from concurrent.futures import Future
+from concurrent.futures import Future, InvalidStateError
 from dataclasses import dataclass, field
 from typing import Any, Final, Protocol
 
@@ -253,10 +253,14 @@ class NaoClient:
     def next_event(self, name: str) -> Future[Any]:
         """A future of the next value NAO raises on the ALMemory event ``name`` (one of :data:`EVENTS`),
         e.g. ``ALTextToSpeech/TextStarted`` when speech really starts. Ask before the call that causes it.
-        A lost session leaves it pending: wait on it with a timeout."""
+        A lost session leaves it pending: wait on it with a timeout. Cancel it once it is no longer
+        wanted (speech that ended without being stopped never raises ``TextInterrupted``): the client
+        forgets cancelled ones, so waiting for an event that never comes holds no memory for long."""
         future: Future[Any] = Future()
         with self._lock:
-            self._waiting[name].append(future)
+            waiting = self._waiting[name]
+            waiting[:] = [f for f in waiting if not f.done()]
+            waiting.append(future)
         return future
 
     # ---- the keeper thread -------------------------------------------------------------------------
@@ -324,7 +328,7 @@ class NaoClient:
             with self._lock:
                 waiting, self._waiting[name] = self._waiting[name], []
             for future in waiting:
-                if not future.done():
+                with contextlib.suppress(InvalidStateError):  # cancelled meanwhile: no longer wanted
                     future.set_result(value)
 
         link.held.add(raised)

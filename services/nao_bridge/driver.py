@@ -119,6 +119,7 @@ class NaoDriver:
         await self._started(task, command)
         heard, over = asyncio.wrap_future(spoken), asyncio.shield(asyncio.wrap_future(task.done))
         await asyncio.wait([heard, over], timeout=SPEAK_WAIT, return_when=asyncio.FIRST_COMPLETED)
+        spoken.cancel()  # (when it did not come: a say that failed, or a lost session)
         return self._speech_end(task, command, stops, ended, cut)
 
     async def point_at(self, direction: str, arm: str) -> Done:
@@ -199,12 +200,16 @@ class NaoDriver:
     async def _speech_end(
         self, task: Posted, command: mapping.Say, stops: int, ended: Future[Any], cut: Future[Any]
     ) -> None:
-        await self._end(task, command, "speech", stops)
-        # the say returns the same whether spoken to the end or stopped: the events tell which
-        waits = [asyncio.wrap_future(ended), asyncio.wrap_future(cut)]
-        await asyncio.wait(waits, timeout=END_EVENT_WAIT, return_when=asyncio.FIRST_COMPLETED)
-        if cut.done() and not ended.done():
-            raise Interrupted(f"{task.what}: stopped on NAO by someone else ({SPEECH_INTERRUPTED})")
+        try:
+            await self._end(task, command, "speech", stops)
+            # the say returns the same whether spoken to the end or stopped: the events tell which
+            waits = [asyncio.wrap_future(ended), asyncio.wrap_future(cut)]
+            await asyncio.wait(waits, timeout=END_EVENT_WAIT, return_when=asyncio.FIRST_COMPLETED)
+            if cut.done() and not ended.done():
+                raise Interrupted(f"{task.what}: stopped on NAO by someone else ({SPEECH_INTERRUPTED})")
+        finally:
+            for event in (ended, cut):  # the one that did not come is not waited for any longer
+                event.cancel()
 
     async def _stop(self, service: str, method: str, *args: Any) -> None:
         try:
