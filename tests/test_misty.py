@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import asyncio
+import json
 import math
 import socket
 import subprocess
 import sys
 import time
+import tracemalloc
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from dataclasses import dataclass, field
@@ -587,6 +589,34 @@ def test_the_simulator_keeps_the_latest_calls_and_their_sequence_numbers(
             assert [c["seq"] for c in await rig.calls(since=4)] == [4]
 
     run(body())
+
+
+def test_the_simulators_call_record_at_its_bound_holds_under_a_mebibyte() -> None:
+    # The record is bounded so that a simulator serving a soak stays flat: at the soak's pace its bound
+    # must be reached early and small (10,000 calls held 6.8 MiB and took 40 minutes to fill).
+    bodies = [
+        '{"Text": "Let us put the big triangle on the left, like this.", "Flush": false, "UtteranceId": "%032d"}',
+        '{"Pitch": -10.0, "Roll": 0.0, "Yaw": 25.0, "Velocity": 80, "Units": "degrees"}',
+    ]
+    tracemalloc.start()
+    try:
+        sim = MistySim()
+        before, _ = tracemalloc.get_traced_memory()
+        for n in range(server.MAX_CALLS + 100):
+            sim.calls.append(
+                server.Call(
+                    n,
+                    n * 0.1,
+                    "POST",
+                    "tts/speak",
+                    json.loads(bodies[n % 2] % n if n % 2 == 0 else bodies[1]),
+                )
+            )
+        held, _ = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert len(sim.calls) == server.MAX_CALLS
+    assert held - before < 2**20, f"{(held - before) / 2**20:.1f} MiB"
 
 
 # ---- nothing out of range ever reaches the robot ---------------------------------------------------------

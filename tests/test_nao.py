@@ -11,6 +11,7 @@ import subprocess
 import sys
 import threading
 import time
+import tracemalloc
 from collections.abc import AsyncIterator, Callable, Iterator
 from concurrent.futures import Future
 from contextlib import asynccontextmanager, contextmanager
@@ -517,6 +518,29 @@ def test_the_simulator_keeps_the_latest_calls_with_their_arguments_as_sent(
         [["HeadYaw"], [[0.2]], [[0.6]], True],
         ["sar/key", {"a": [1, 2], "b": ["x"]}],
     ]
+
+
+def test_the_simulators_call_record_at_its_bound_holds_under_a_mebibyte() -> None:
+    # Bounded so that a simulator serving a soak stays flat: at the soak's pace the bound must be reached
+    # early and small (10,000 calls held 4.8 MiB and were still filling after 30 minutes).
+    tracemalloc.start()
+    try:
+        recorder = base.Recorder()
+        before, _ = tracemalloc.get_traced_memory()
+        for n in range(base.MAX_CALLS + 100):
+            if n % 2:
+                recorder.record("ALTextToSpeech", "say", (f"Let us put the big triangle on the left {n}.",))
+            else:
+                recorder.record(
+                    "ALMotion",
+                    "angleInterpolation",
+                    (["HeadYaw", "HeadPitch"], [n * 1e-3, -0.1], [0.5, 0.5], True),
+                )
+        held, _ = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert len(recorder.calls()) == base.MAX_CALLS
+    assert held - before < 2**20, f"{(held - before) / 2**20:.1f} MiB"
 
 
 def test_the_simulated_robots_speak_at_one_rate() -> None:

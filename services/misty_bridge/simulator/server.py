@@ -42,7 +42,11 @@ from typing import Any, Final
 from aiohttp import WSMsgType, web
 
 CHARS_PER_SECOND: Final = 15.0
-MAX_CALLS: Final = 10_000  # calls kept for /sim/calls: the most recent
+MAX_CALLS: Final = 1_000
+"""Calls kept for ``/sim/calls``, the most recent: what a test reads back after a script or a few (a
+behaviour is at most a few dozen calls). At the soak's pace (about 4 calls a second) these fill in 4
+minutes and then hold about 0.7 MiB; 10,000 held 6.8 MiB and took 40 minutes to fill, so a 30-minute
+soak saw the simulator grow all along (``benchmarks/results/soak.md``)."""
 COMMAND_VERSION: Final = "sim-1"
 HEAD: Final = {"pitch": (-40.0, 26.0), "roll": (-40.0, 40.0), "yaw": (-81.0, 81.0)}
 ARM: Final = (-29.0, 90.0)

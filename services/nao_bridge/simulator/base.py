@@ -24,7 +24,10 @@ import qi
 from services.nao_bridge.simulator.scheduler import Scheduler
 
 T = TypeVar("T")
-MAX_CALLS: Final = 10_000  # calls kept for SARSimulator.calls(): the most recent
+MAX_CALLS: Final = 1_000
+"""Calls kept for ``SARSimulator.calls()``, the most recent: what a test reads back after a script or a
+few. At the soak's pace these fill within its warm-up and then hold about 0.5 MiB (10,000 held 4.8 MiB
+and were still filling after the soak's 30 minutes, ``benchmarks/results/soak.md``)."""
 MAX_TASKS: Final = 1_000  # posted tasks remembered for wait / isRunning / stop: the most recent
 _MAP: Final = "\x00map"  # marks a map among the frozen arguments (no NAOqi argument is this string)
 
