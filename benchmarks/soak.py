@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -58,6 +59,36 @@ def rss_mib(pid: int, field: str = "VmRSS") -> float:
     raise RuntimeError(f"no {field} for pid {pid}")
 
 
+def heap_readings(folder: Path, pids_: dict[str, int], timeout: float = 10.0) -> dict[str, dict[str, float]]:
+    """Each profiled service's heap now (``--profile-light``): glibc's memory in use and free but kept
+    (MiB) and Python's allocated blocks, as each writes it when sent SIGUSR1 (``memprofile``)."""
+    table = folder / "memory-light.tsv"
+
+    def asked() -> tuple[dict[int, list[str]], dict[int, int]]:
+        """The last row each pid wrote when asked, and how many it wrote so."""
+        rows = [line.split("\t") for line in table.read_text().splitlines()] if table.exists() else []
+        last: dict[int, list[str]] = {}
+        count: dict[int, int] = {}
+        for row in rows:
+            if len(row) == 11 and row[10] == "asked":
+                last[int(row[1])] = row
+                count[int(row[1])] = count.get(int(row[1]), 0) + 1
+        return last, count
+
+    services = {n: p for n, p in pids_.items() if n != "router"}  # the router is not profiled
+    _, before = asked()
+    for pid in services.values():
+        os.kill(pid, signal.SIGUSR1)
+    fresh = lambda: all(asked()[1].get(p, 0) > before.get(p, 0) for p in services.values())  # noqa: E731
+    wait_until(fresh, timeout=timeout)
+    now, _ = asked()
+    return {
+        n: {"used": int(now[p][6]) / 1024, "free": int(now[p][7]) / 1024, "blocks": int(now[p][8])}
+        for n, p in services.items()
+        if p in now
+    }
+
+
 def pids(s: Stack) -> dict[str, int]:
     """Every process of the stack by name (the router too)."""
     return {"router": s.router.process.pid, **{name: p.process.pid for name, p in s.running.items()}}
@@ -83,6 +114,8 @@ class Soak:
     settled: bool = True  # everything owed was answered within SETTLE once the load stopped
     start_anon_mib: dict[str, float] = field(default_factory=dict)  # RssAnon, when start_mib was read
     end_anon_mib: dict[str, float] = field(default_factory=dict)
+    start_heap: dict[str, dict[str, float]] = field(default_factory=dict)  # with --profile-light
+    end_heap: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def growth(self) -> dict[str, float]:
         return {n: round(self.end_mib[n] - self.start_mib[n], 1) for n in self.start_mib}
@@ -99,8 +132,11 @@ class Soak:
         return all(g <= FLAT_MIB for g in self.growth().values())
 
 
-def soak(s: Stack, bus: Bus, seconds: float, rate: float, warm_up: float = WARM_UP) -> Soak:
-    """Send ``rate`` intents a second for ``warm_up + seconds``; memory read after the warm-up and at the end."""
+def soak(
+    s: Stack, bus: Bus, seconds: float, rate: float, warm_up: float = WARM_UP, heap: Path | None = None
+) -> Soak:
+    """Send ``rate`` intents a second for ``warm_up + seconds``; memory read after the warm-up and at the
+    end (with ``heap``, the folder of a light profile, each service's heap as well)."""
     ledger = Ledger()
     ledger.watch(bus)
     wait_subscribed(bus)
@@ -108,6 +144,7 @@ def soak(s: Stack, bus: Bus, seconds: float, rate: float, warm_up: float = WARM_
         time.sleep(warm_up)  # the load is the clock here: the readings are taken while it runs
         start = {n: rss_mib(p) for n, p in pids(s).items()}
         start_anon = {n: rss_mib(p, "RssAnon") for n, p in pids(s).items()}
+        start_heap = heap_readings(heap, pids(s)) if heap is not None else {}
         began = time.monotonic()
         quarters: list[dict[str, float]] = []
         for quarter in range(1, 5):  # a reading each quarter: growth that levels off is a queue filling
@@ -119,6 +156,7 @@ def soak(s: Stack, bus: Bus, seconds: float, rate: float, warm_up: float = WARM_
     settled = wait_until(ledger.settled, timeout=SETTLE)
     end = {n: rss_mib(p) for n, p in pids(s).items()}
     end_anon = {n: rss_mib(p, "RssAnon") for n, p in pids(s).items()}
+    end_heap = heap_readings(heap, pids(s)) if heap is not None else {}
     ledger.close()
     return Soak(
         seconds=round(ran, 1),
@@ -137,6 +175,8 @@ def soak(s: Stack, bus: Bus, seconds: float, rate: float, warm_up: float = WARM_
         settled=settled,
         start_anon_mib={n: round(v, 1) for n, v in start_anon.items()},
         end_anon_mib={n: round(v, 1) for n, v in end_anon.items()},
+        start_heap=start_heap,
+        end_heap=end_heap,
     )
 
 
@@ -184,7 +224,14 @@ def main(argv: list[str] | None = None) -> int:
             **({"SAR_MEMPROFILE_LIGHT": "1"} if args.profile_light else {}),
         }
     with stack("soak-bench", lease_ms=None, env=env) as (s, bus):
-        result = soak(s, bus, args.seconds, args.rate, warm_up=args.warm_up or warm_up_for(args.rate))
+        result = soak(
+            s,
+            bus,
+            args.seconds,
+            args.rate,
+            warm_up=args.warm_up or warm_up_for(args.rate),
+            heap=args.profile.resolve() if args.profile is not None and args.profile_light else None,
+        )
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     text = _report(result, described, started, load)
     print(text)
@@ -200,6 +247,24 @@ def _report(r: Soak, described: str, started: datetime, load: str) -> str:
         + f" | {r.end_mib[n]:.1f} | {r.growth()[n]:+.1f} | {r.anon_growth()[n]:+.1f} |"
         for n in r.start_mib
     )
+    heap = ""
+    if r.start_heap and r.end_heap:
+        heap_rows = "\n".join(
+            f"| {n} | {a['used']:.1f} | {b['used']:.1f} | {b['used'] - a['used']:+.1f} | {a['free']:.1f} | "
+            f"{b['free']:.1f} | {b['free'] - a['free']:+.1f} | {a['blocks']:,} | {b['blocks']:,} | "
+            f"{b['blocks'] - a['blocks']:+,} |"
+            for n, a in r.start_heap.items()
+            if (b := r.end_heap.get(n))
+        )
+        heap = f"""
+The heap beside it (`--profile-light`: each service writes these when the RSS is read, without
+tracemalloc): glibc's memory in use and free but kept (MiB: the Zenoh library's Rust heap and Python's
+larger objects; Python's small objects live in its own arenas, counted as allocated blocks):
+
+| process | in use, start | end | growth | free but kept, start | end | growth | Python blocks, start | end | growth |
+|---|---|---|---|---|---|---|---|---|---|
+{heap_rows}
+"""
     counts = ", ".join(f"{k} {v}" for k, v in sorted(r.statuses.items()))
     errors = ", ".join(f"{k} {v}" for k, v in sorted(r.errors.items())) or "none"
     return f"""# Soak
@@ -221,7 +286,7 @@ of load after a {r.warm_up:.0f} s warm-up (the issue asks for 30 minutes; this i
 | process | start | 1/4 | 1/2 | 3/4 | 4/4 | end | growth | private |
 |---|---|---|---|---|---|---|---|---|
 {rows}
-"""
+{heap}"""
 
 
 if __name__ == "__main__":

@@ -60,27 +60,37 @@ def _queued() -> int:
 
 
 def _light(folder: Path, every: float) -> None:
-    """Without tracemalloc (the service at its own speed): ``memory-light.tsv`` every ``every`` s:
-    instance, pid, seconds, RSS, RssAnon, glibc's heap (held, in use, free but kept), Python's allocated
-    blocks, and the messages queued in the bus's workers, in KiB or counts."""
+    """Without tracemalloc (the service at its own speed): a line of ``memory-light.tsv`` every ``every``
+    s, and at once on SIGUSR1 (``benchmarks/soak.py`` asks so when it reads the RSS): instance, pid,
+    seconds, RSS, RssAnon, glibc's heap (held, in use, free but kept), all in KiB, Python's allocated
+    blocks, the messages queued in the bus's workers, and why the line was written (``every``,
+    ``asked``)."""
+    import signal
+    import sys
+
     folder.mkdir(parents=True, exist_ok=True)
     instance = os.environ.get("SAR_INSTANCE", "main")
     began = time.monotonic()
+    lock = threading.Lock()
 
-    def loop() -> None:
-        import sys
-
-        while True:
-            time.sleep(every)
+    def write(why: str) -> None:
+        with lock:
             held, used, free = _malloc_kib()
             with open(folder / "memory-light.tsv", "a") as out:
                 out.write(
                     f"{instance}\t{os.getpid()}\t{time.monotonic() - began:.0f}\t{_rss_kib('VmRSS')}"
                     f"\t{_rss_kib('RssAnon')}\t{held}\t{used}\t{free}\t{sys.getallocatedblocks()}"
-                    f"\t{_queued()}\n"
+                    f"\t{_queued()}\t{why}\n"
                 )
 
+    def loop() -> None:
+        while True:
+            time.sleep(every)
+            write("every")
+
     threading.Thread(target=loop, name="memprofile", daemon=True).start()
+    # On the main thread, between two of its waits: written by a thread of its own, not in the handler.
+    signal.signal(signal.SIGUSR1, lambda *_: threading.Thread(target=write, args=("asked",)).start())
 
 
 def _start(folder: Path, every: float) -> None:
