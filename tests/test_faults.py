@@ -11,12 +11,14 @@ how much longer it lasts only changes how much is recovered. ``benchmarks/faults
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import msgspec
 import pytest
@@ -24,11 +26,24 @@ import pytest
 from benchmarks.faults import TARGETS, Stack, inject, stack
 from benchmarks.overload import wait_addressed
 from sar import robots as registry
+from services.planner.behaviour import MODELS, BehaviourPlanner
+from services.planner.service import PlannerService, load_planner
 from shared import security
 from shared.bus import Bus, Presence, Received, open_router
 from shared.delivery import IdJournal
-from shared.keys import ANY
-from shared.messages import Action, ActionScript, Cancel, Event, Intent, Outcome, ScriptEvent, new_id, now
+from shared.keys import ANY, Keys
+from shared.messages import (
+    Action,
+    ActionScript,
+    Cancel,
+    Event,
+    Intent,
+    Origin,
+    Outcome,
+    ScriptEvent,
+    new_id,
+    now,
+)
 from shared.testing import ServiceProcess, run_service, start_router, wait_subscribed, wait_until
 
 LEASE_MS = 2000
@@ -225,3 +240,98 @@ def test_a_journal_stays_bounded_and_ignores_a_half_written_line(tmp_path: Path)
     assert "id99" in again.earlier and "id0" not in again.earlier
     assert len(again.earlier) == 10
     again.close()
+
+
+# ---- where a planner's restart can answer an intent twice ------------------------------------------
+class _Killed(BaseException):
+    """The planner process dying at this point: nothing after it runs (not an Exception: not caught)."""
+
+
+class _Wire:
+    """What a PlannerService needs of a bus to serve one intent; ``kill_at`` kills it there."""
+
+    def __init__(self, namespace: str, kill_at: str | None) -> None:
+        self.keys, self.origin = Keys(namespace), Origin(service="planner", instance="main")
+        self.kill_at = kill_at
+        self.sent: list[msgspec.Struct] = []
+
+    def publish(self, key: str, msg: msgspec.Struct) -> None:
+        kind = "script" if key.endswith("/script") else "outcome"
+        if self.kill_at == f"before {kind}":
+            raise _Killed
+        self.sent.append(msg)
+        if self.kill_at == f"after {kind}":
+            raise _Killed
+
+
+@pytest.fixture(scope="module")
+def behaviour_planner() -> BehaviourPlanner:
+    return load_planner(MODELS)
+
+
+@pytest.mark.parametrize(
+    ("kill_at", "answers"),
+    [
+        ("before script", ["rejected"]),  # taken, nothing sent: the next planner says it was cut off
+        ("after script", ["rejected"]),  # the script went, no outcome: cut off (it may have gone)
+        ("before outcome", ["rejected"]),
+        ("after outcome", ["planned", "rejected"]),  # the one window: the outcome went, "answered" not
+        (None, ["planned"]),  # answered and written down: a replay is not answered again
+    ],
+)
+def test_a_planner_killed_and_started_again_answers_twice_only_between_its_outcome_and_its_journal_line(
+    behaviour_planner: BehaviourPlanner,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    kill_at: str | None,
+    answers: list[str],
+) -> None:
+    # docs/architecture.md, "Restarts": each point a kill -9 can fall on while the planner serves one
+    # intent, and what the intent gets from it and from the planner started again, to which it is
+    # replayed. Exactly one answer everywhere but one window, two calls apart on one thread.
+    monkeypatch.setenv("SAR_STATE_DIR", str(tmp_path))
+    client = Origin(service="console", instance="t")
+    intent = Intent(origin=client, intent="instruct", robots=("misty",), conditions={"level": 3})
+    raw = msgspec.Raw(msgspec.json.encode(intent))
+    outcomes: list[str] = []
+    for life in ("first", "restarted"):  # the same instance's journal, the intent replayed to the second
+        wire = _Wire("t-windows", kill_at if life == "first" else None)
+        service = PlannerService(wire, behaviour_planner, MODELS)  # type: ignore[arg-type]
+        service.live = SimpleNamespace(names=("misty",))  # type: ignore[assignment]
+        with contextlib.suppress(_Killed):
+            service._on_intent(raw, Received(wire.keys.intent()))
+        service._answered.close()
+        outcomes += [m.status for m in wire.sent if isinstance(m, Outcome)]
+    assert outcomes == answers
+
+
+@pytest.mark.parametrize(
+    ("kill_at", "answers"),
+    [
+        ("before outcome", ["planned"]),  # shed, not answered yet: planned when replayed (was: no answer)
+        ("after outcome", ["overloaded", "planned"]),  # the window: its "overloaded" went, the line not
+        (None, ["overloaded"]),
+    ],
+)
+def test_an_intent_shed_by_a_planner_killed_meanwhile_is_answered_all_the_same(
+    behaviour_planner: BehaviourPlanner,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    kill_at: str | None,
+    answers: list[str],
+) -> None:
+    monkeypatch.setenv("SAR_STATE_DIR", str(tmp_path))
+    client = Origin(service="console", instance="t")
+    intent = Intent(origin=client, intent="instruct", robots=("misty",), conditions={"level": 3})
+    raw = msgspec.Raw(msgspec.json.encode(intent))
+    outcomes: list[str] = []
+    for life in ("first", "restarted"):  # shed by the first (its queue full), replayed to the second
+        wire = _Wire("t-shed-windows", kill_at if life == "first" else None)
+        service = PlannerService(wire, behaviour_planner, MODELS)  # type: ignore[arg-type]
+        service.live = SimpleNamespace(names=("misty",))  # type: ignore[assignment]
+        handle = service._on_shed_intent if life == "first" else service._on_intent
+        with contextlib.suppress(_Killed):
+            handle(raw, Received(wire.keys.intent()))
+        service._answered.close()
+        outcomes += [m.status for m in wire.sent if isinstance(m, Outcome)]
+    assert outcomes == answers

@@ -402,8 +402,11 @@ class PlannerService:
         if intent.id in self._answered.earlier:  # answered before this planner started: replayed to it
             return
         reason = f"overloaded: {INTENT_QUEUE} intents are waiting to be planned; send it again later"
-        self._answered.mark("overloaded", intent.id)  # answered: not replayed to a restarted planner
         self.bus.publish(self.bus.keys.outcome(), self._outcome(intent, "overloaded", reason=reason))
+        # Answered: not answered again by a restarted planner it is replayed to. Written after the
+        # outcome went: a kill between the two leaves it answered twice (overloaded, then planned), where
+        # the other order would leave it unanswered (docs/architecture.md, "Restarts").
+        self._answered.mark("overloaded", intent.id)
         # (not logged one by one: the bus logs how many were shed, and the outcome names each)
 
     def _on_bad_intent(self, err: MessageError, received: Received) -> None:
