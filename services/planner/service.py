@@ -274,18 +274,25 @@ class PlannerService:
         """What becomes of ``intent`` in the current state: its Outcome and, when planned, its scripts;
         ``send`` is given the scripts as soon as they are made, before the outcome (robots start sooner)."""
         robots = tuple(dict.fromkeys(intent.robots or self.robots))
-        refusal = self._refusal(intent, robots)
-        if refusal:
-            return self._rejected(intent, refusal), []
+        if not robots:
+            return self._rejected(intent, self._no_robot()), []
         robots, gone = split_by_liveness(robots, self.live.names)
         if not robots:
+            refusal = self._refusal(intent)  # a malformed intent is rejected, whoever it was for
+            if refusal:
+                return self._rejected(intent, refusal), []
             reason = f"no bridge is alive for {', '.join(gone)}: nothing was sent"
             return self._outcome(intent, "undeliverable", reason=reason, undeliverable=gone), []
         try:
+            # Its conditions are checked by planning itself (the state's facts are read first): a
+            # second check of them before it would cost every intent (25 µs of the planner's path).
             behaviour = self._plan(intent)
         except UnknownIntent as err:
             return self._rejected(intent, str(err)), []
-        except BadState as err:  # facts are checked on entry: only something the intent needs is missing
+        except BadState as err:  # a condition outside the ontology, or something the intent needs missing
+            refusal = self._refusal(intent)
+            if refusal:
+                return self._rejected(intent, refusal), []
             return self._outcome(intent, "no-behaviour", unmet=tuple(err.problems)), []
         except NoBehaviour as err:
             return self._outcome(intent, "no-behaviour", unmet=tuple(err.unmet) or (str(err),)), []
@@ -295,12 +302,13 @@ class PlannerService:
         ids = {s.robot: s.id for s in scripts}
         return self._outcome(intent, "planned", scripts=ids, undeliverable=gone), scripts
 
-    def _refusal(self, intent: Intent, robots: tuple[str, ...]) -> str:
-        """Why ``intent`` cannot be planned whatever the model says, or ''."""
-        if not robots:
-            if self.fixed_robots is None:
-                return "no robot: the intent names none and no robot is alive on the bus"
-            return "no robot: the intent names none and the planner has no default robots"
+    def _no_robot(self) -> str:
+        if self.fixed_robots is None:
+            return "no robot: the intent names none and no robot is alive on the bus"
+        return "no robot: the intent names none and the planner has no default robots"
+
+    def _refusal(self, intent: Intent) -> str:
+        """Why ``intent``'s conditions cannot be planned with whatever the model says, or ''."""
         refused = self.store.checker.refused(intent.conditions) if intent.conditions else ()
         return "conditions outside the ontology: " + "; ".join(map(str, refused)) if refused else ""
 
