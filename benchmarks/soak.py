@@ -7,10 +7,12 @@ warm-up is over and again at the end: the claim is that it stays flat (within ``
 nothing is lost: every intent one outcome, every accepted script one final event, every planned script
 answered by its bridge.
 
-The warm-up (:func:`warm_up_for`) is what it takes the bounded memories to fill: the replay caches
-(``REPLAY_SAMPLES`` a key, seconds at this rate) and the duplicate-id memories of the planner and the
-bridges (``IDS_REMEMBERED`` ids each, 5.5 minutes at 50 intents a second); past it, a service's memory
-holds what its bounds allow and no more. The private part of RSS (``RssAnon``, the heap) is shown beside
+The warm-up (:func:`warm_up_for`) is what it takes the bounded memories to reach their steady size: the
+replay caches (``REPLAY_SAMPLES`` a key, seconds at this rate), the simulated robots' call records
+(``MAX_CALLS``, minutes), and the duplicate-id memories of the planner and the bridges, which are full at
+``IDS_REMEMBERED`` ids and at their steady size at ``IDS_SETTLED`` (8.2 minutes at 50 intents a second);
+past it, a service's memory holds what its bounds allow and no more. The RSS 30 s into the load is shown
+as well, so the growth while the bounds fill is in the table too. The private part of RSS (``RssAnon``, the heap) is shown beside
 it: the rest is the libraries' code paged in as it first runs, shared by every process.
 
     .venv/bin/python benchmarks/soak.py [--seconds 1800] [--rate 50] [--warm-up S] [--write]
@@ -34,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks import machine  # noqa: E402 - after the path fix, to run from a checkout
 from benchmarks.faults import ROBOTS, Ledger, Sender, Stack, stack  # noqa: E402
 from shared.bus import Bus  # noqa: E402
-from shared.delivery import IDS_REMEMBERED  # noqa: E402
+from shared.delivery import IDS_SETTLED  # noqa: E402
 from shared.messages import Cancel  # noqa: E402
 from shared.testing import wait_subscribed, wait_until  # noqa: E402
 
@@ -45,9 +47,10 @@ SETTLE = 120.0
 
 
 def warm_up_for(rate: float) -> float:
-    """Seconds of load at ``rate`` intents a second until every bounded memory is full: the duplicate-id
-    memories (``IDS_REMEMBERED`` intents at the planner, as many scripts at each bridge) take longest."""
-    return max(WARM_UP, IDS_REMEMBERED / rate + WARM_UP)
+    """Seconds of load at ``rate`` intents a second until every bounded memory is at its steady size: the
+    duplicate-id memories (``IDS_SETTLED`` intents at the planner, as many scripts at each bridge) take
+    longest."""
+    return max(WARM_UP, IDS_SETTLED / rate + WARM_UP)
 
 
 def rss_mib(pid: int, field: str = "VmRSS") -> float:
@@ -111,6 +114,7 @@ class Soak:
     statuses: dict[str, int]
     errors: dict[str, int]
     warm_up: float = WARM_UP
+    early_mib: dict[str, float] = field(default_factory=dict)  # WARM_UP s into the load: bounds filling
     settled: bool = True  # everything owed was answered within SETTLE once the load stopped
     start_anon_mib: dict[str, float] = field(default_factory=dict)  # RssAnon, when start_mib was read
     end_anon_mib: dict[str, float] = field(default_factory=dict)
@@ -141,7 +145,9 @@ def soak(
     ledger.watch(bus)
     wait_subscribed(bus)
     with Sender(bus, ledger, rate):
-        time.sleep(warm_up)  # the load is the clock here: the readings are taken while it runs
+        time.sleep(min(warm_up, WARM_UP))  # the load is the clock here: the readings are taken while it runs
+        early = {n: round(rss_mib(p), 1) for n, p in pids(s).items()}
+        time.sleep(max(0.0, warm_up - WARM_UP))
         start = {n: rss_mib(p) for n, p in pids(s).items()}
         start_anon = {n: rss_mib(p, "RssAnon") for n, p in pids(s).items()}
         start_heap = heap_readings(heap, pids(s)) if heap is not None else {}
@@ -172,6 +178,7 @@ def soak(
         statuses=dict(ledger.statuses()),
         errors=dict(ledger.error_counts()),
         warm_up=warm_up,
+        early_mib=early,
         settled=settled,
         start_anon_mib={n: round(v, 1) for n, v in start_anon.items()},
         end_anon_mib={n: round(v, 1) for n, v in end_anon.items()},
@@ -242,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _report(r: Soak, described: str, started: datetime, load: str) -> str:
     rows = "\n".join(
-        f"| {n} | {r.start_mib[n]:.1f} | "
+        f"| {n} | {r.early_mib.get(n, float('nan')):.1f} | {r.start_mib[n]:.1f} | "
         + " | ".join(f"{q[n]:.1f}" for q in r.quarters_mib)
         + f" | {r.end_mib[n]:.1f} | {r.growth()[n]:+.1f} | {r.anon_growth()[n]:+.1f} |"
         for n in r.start_mib
@@ -279,12 +286,14 @@ of load after a {r.warm_up:.0f} s warm-up (the issue asks for 30 minutes; this i
 - Scripts accepted without a final event: {r.unfinished}; planned scripts no bridge answered:
   {r.never_reached}{"" if r.settled else f" (counted {SETTLE:g} s after the load: not everything was settled by then)"}. Final errors: {errors} (a script reaching a robot still busy with 8 waiting is
   shed, answered `failed` with `overloaded: …`; every behaviour runs for about 3.4 s of pauses).
-- Memory (RSS, MiB): after the warm-up, at each quarter of the load, and at the end once everything
-  had settled; flat means the end within {FLAT_MIB:g} MiB of the start: {"flat" if r.flat else "NOT flat"}.
+- Memory (RSS, MiB): {WARM_UP:g} s into the load; at the start, which is the end of the warm-up, once
+  every bounded memory is at its steady size (the duplicate-id memories past `IDS_SETTLED` ids, the
+  simulators' call records full); at each quarter of the load; and at the end once everything had
+  settled. Flat means the end within {FLAT_MIB:g} MiB of the start: {"flat" if r.flat else "NOT flat"}.
   "private" is the growth of the private part (`RssAnon`: heap and stacks, no shared library pages).
 
-| process | start | 1/4 | 1/2 | 3/4 | 4/4 | end | growth | private |
-|---|---|---|---|---|---|---|---|---|
+| process | at {WARM_UP:g} s | start | 1/4 | 1/2 | 3/4 | 4/4 | end | growth | private |
+|---|---|---|---|---|---|---|---|---|---|
 {rows}
 {heap}"""
 

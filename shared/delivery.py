@@ -37,6 +37,13 @@ IDS_REMEMBERED: Final = 16_384
 """Recent intent ids a planner, and script ids a bridge, remember to refuse a second copy (about 2 MB
 each; minutes of traffic at the stack's usual tens of messages a second)."""
 
+IDS_SETTLED: Final = IDS_REMEMBERED * 3 // 2
+"""Ids after which a :class:`RecentIds` of ``IDS_REMEMBERED`` holds all the memory it ever will. Full at
+``IDS_REMEMBERED``, its set still grows once more: the ids it forgets leave their slots marked in the
+table, and the next rebuild makes the table twice as big (its set and order, without the ids' own
+strings: 0.6 MiB when full, 2.1 MiB from about 22,000 ids on, then flat: ``tests/test_delivery.py``). ``benchmarks/soak.py`` reads the memory it calls the start after this many
+intents."""
+
 FINAL_OUTCOMES: Final = frozenset({"planned", "no-behaviour", "rejected", "overloaded", "undeliverable"})
 """Every Outcome is final: an intent gets one of these, once."""
 

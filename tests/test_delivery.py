@@ -7,7 +7,7 @@ from __future__ import annotations
 import tracemalloc
 from pathlib import Path
 
-from shared.delivery import IDS_REMEMBERED, IdJournal, RecentIds
+from shared.delivery import IDS_REMEMBERED, IDS_SETTLED, IdJournal, RecentIds
 
 
 def test_recent_ids_stay_at_their_bound_and_find_a_duplicate_within_it() -> None:
@@ -56,3 +56,23 @@ def test_compacting_a_full_journal_makes_no_heap_peak(tmp_path: Path) -> None:
     assert len(lines) == IDS_REMEMBERED and lines[-1].startswith("final ")
     assert lines[-1].split()[2] == "the-one-that-compacts"
     assert peak < 512 * 1024, f"compacting took {peak / 2**20:.1f} MiB of heap"
+
+
+def test_the_id_memory_holds_all_it_ever_will_once_it_has_seen_ids_settled() -> None:
+    # Full at IDS_REMEMBERED, its set still grows once (the slots of forgotten ids are rebuilt into a
+    # table twice as big): the soak reads its start once IDS_SETTLED intents were sent, so that what it
+    # measures after is growth without bound, not a bound still being reached.
+    ids = [f"{n:032x}" for n in range(3 * IDS_REMEMBERED)]  # made before: only the memory's own is traced
+    recent = RecentIds()
+    tracemalloc.start()
+    try:
+        held = {}
+        for n, id_ in enumerate(ids, 1):
+            recent.add(id_)
+            if n in (IDS_REMEMBERED, IDS_SETTLED, len(ids)):
+                held[n] = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    assert held[IDS_SETTLED] > 1.5 * held[IDS_REMEMBERED]  # it did grow past its bound of ids
+    assert held[len(ids)] <= held[IDS_SETTLED] * 1.01, held  # and not after IDS_SETTLED
+    assert len(recent) == IDS_REMEMBERED
