@@ -40,10 +40,13 @@ def test_minutes_at_fifty_intents_a_second_keep_every_services_memory_flat(soake
     # kept Zenoh's ~64 KiB receive batch alive per queued message, so a full 1,024-message queue held
     # about 50 MiB; and a journal's compaction every few minutes made a 13.7 MiB heap peak that RSS kept.
     # Both are fixed at their root, each with a unit test that fails on the old code (tests/test_bus.py,
-    # tests/test_delivery.py). Three minutes cannot always tell the old code from the new: on a calm
-    # machine nothing falls behind, and the first compaction comes after 5.5 minutes at this rate. What
-    # holds for the new code in these minutes, on a busy machine too, is the flatness below: the
-    # duplicate-id memories still filling add about 2 MB (benchmarks/results/soak.md runs 30 minutes
-    # past a warm-up that fills them).
+    # tests/test_delivery.py). Then, found by profiling the long soak (benchmarks/soak.py --profile):
+    # a NAO waiter kept per sentence (tests/test_nao.py), the simulators' call records that never filled
+    # (tests/test_misty.py, tests/test_nao.py), and glibc keeping what a burst freed (tests/test_heap.py).
+    # Three minutes cannot always tell the old code from the new: on a calm machine nothing falls
+    # behind, and the first compaction comes after 5.5 minutes at this rate. What holds for the new code
+    # in these minutes, on a busy machine too, is the flatness below: the duplicate-id memories still
+    # filling add about 2 MB (benchmarks/results/soak.md runs 30 minutes past a warm-up that brings
+    # every bound to its steady size).
     growth = soaked.growth()
     assert all(g <= FLAT_MIB for g in growth.values()), f"RSS growth, MiB: {growth}"
