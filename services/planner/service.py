@@ -36,7 +36,7 @@ import contextlib
 import gc
 import os
 import time
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 from pathlib import Path
 from threading import Lock
 from typing import Any
@@ -268,34 +268,47 @@ class PlannerService:
         self.bus.queryable(keys.coverage(), None, self._on_coverage)
 
     # -- planning --
-    def decide(self, intent: Intent) -> tuple[Outcome, list[ActionScript]]:
-        """What becomes of ``intent`` in the current state: its Outcome and, when planned, its scripts."""
+    def decide(
+        self, intent: Intent, send: Callable[[list[ActionScript]], object] | None = None
+    ) -> tuple[Outcome, list[ActionScript]]:
+        """What becomes of ``intent`` in the current state: its Outcome and, when planned, its scripts;
+        ``send`` is given the scripts as soon as they are made, before the outcome (robots start sooner)."""
         robots = tuple(dict.fromkeys(intent.robots or self.robots))
-        refusal = self._refusal(intent, robots)
-        if refusal:
-            return self._rejected(intent, refusal), []
+        if not robots:
+            return self._rejected(intent, self._no_robot()), []
         robots, gone = split_by_liveness(robots, self.live.names)
         if not robots:
+            refusal = self._refusal(intent)  # a malformed intent is rejected, whoever it was for
+            if refusal:
+                return self._rejected(intent, refusal), []
             reason = f"no bridge is alive for {', '.join(gone)}: nothing was sent"
             return self._outcome(intent, "undeliverable", reason=reason, undeliverable=gone), []
         try:
+            # Its conditions are checked by planning itself (the state's facts are read first): a
+            # second check of them before it would cost every intent (25 µs of the planner's path).
             behaviour = self._plan(intent)
         except UnknownIntent as err:
             return self._rejected(intent, str(err)), []
-        except BadState as err:  # facts are checked on entry: only something the intent needs is missing
+        except BadState as err:  # a condition outside the ontology, or something the intent needs missing
+            refusal = self._refusal(intent)
+            if refusal:
+                return self._rejected(intent, refusal), []
             return self._outcome(intent, "no-behaviour", unmet=tuple(err.problems)), []
         except NoBehaviour as err:
             return self._outcome(intent, "no-behaviour", unmet=tuple(err.unmet) or (str(err),)), []
         scripts = self._scripts(intent, behaviour, robots)
+        if send is not None:
+            send(scripts)
         ids = {s.robot: s.id for s in scripts}
         return self._outcome(intent, "planned", scripts=ids, undeliverable=gone), scripts
 
-    def _refusal(self, intent: Intent, robots: tuple[str, ...]) -> str:
-        """Why ``intent`` cannot be planned whatever the model says, or ''."""
-        if not robots:
-            if self.fixed_robots is None:
-                return "no robot: the intent names none and no robot is alive on the bus"
-            return "no robot: the intent names none and the planner has no default robots"
+    def _no_robot(self) -> str:
+        if self.fixed_robots is None:
+            return "no robot: the intent names none and no robot is alive on the bus"
+        return "no robot: the intent names none and the planner has no default robots"
+
+    def _refusal(self, intent: Intent) -> str:
+        """Why ``intent``'s conditions cannot be planned with whatever the model says, or ''."""
         refused = self.store.checker.refused(intent.conditions) if intent.conditions else ()
         return "conditions outside the ontology: " + "; ".join(map(str, refused)) if refused else ""
 
@@ -322,10 +335,12 @@ class PlannerService:
             for robot in robots
         ]
 
-    def _decided(self, intent: Intent) -> tuple[Outcome, list[ActionScript]]:
+    def _decided(
+        self, intent: Intent, send: Callable[[list[ActionScript]], object] | None = None
+    ) -> tuple[Outcome, list[ActionScript]]:
         """:meth:`decide`, with a failure of the planner itself turned into a rejection (one outcome each)."""
         try:
-            return self.decide(intent)
+            return self.decide(intent, send)
         except Exception as err:  # noqa: BLE001 - every intent gets its outcome, even on a planner bug
             log.exception("planning failed", intent=intent.intent)
             return self._rejected(intent, self._shown(f"the planner failed: {type(err).__name__}: {err}")), []
@@ -350,18 +365,25 @@ class PlannerService:
 
     def _serve_intent(self, intent: Intent, received: Received) -> None:
         started = time.time_ns()
+        sent_ns = 0  # when its scripts were put (0: none)
+
+        def send(scripts: list[ActionScript]) -> None:
+            # The scripts first, as soon as they are made: robots start while the outcome is on its way.
+            nonlocal sent_ns
+            for script in scripts:
+                self.bus.publish(self.bus.keys.script(script.robot), script)
+            sent_ns = time.time_ns() if scripts else 0
+
         if intent.id in self._answered.earlier:  # taken before this planner started: replayed to it
             if self._answered.last_word(intent.id) != "taken" or not self._answered.take(intent.id):
                 log.info("intent answered before a restart: not planned again", intent=intent.intent)
                 return
             # The planner before took it and was killed before its outcome went: say so, once.
-            outcome, scripts = self._rejected(intent, CUT_OFF), []
+            outcome = self._rejected(intent, CUT_OFF)
         elif self._answered.take(intent.id):
-            outcome, scripts = self._decided(intent)
+            outcome, _ = self._decided(intent, send)
         else:  # a second copy (a sender's retry, a replay): its first is answered, it is not planned again
-            outcome, scripts = self._rejected(intent, DUPLICATE), []
-        for script in scripts:  # the scripts first: robots start while the outcome is on its way
-            self.bus.publish(self.bus.keys.script(script.robot), script)
+            outcome = self._rejected(intent, DUPLICATE)
         self.bus.publish(self.bus.keys.outcome(), outcome)
         self._answered.mark("answered", intent.id)
         done = time.time_ns()
@@ -370,7 +392,12 @@ class PlannerService:
             intent=intent.intent,
             queued_us=max(0, started - received.received_ns) // 1000,  # waiting in the bus worker's queue
             plan_us=(done - started) // 1000,  # decided and published
-            **_given(scripts=outcome.scripts, unmet=outcome.unmet, reason=outcome.reason),
+            **_given(
+                script_us=sent_ns and (sent_ns - received.received_ns) // 1000,  # its arrival → scripts put
+                scripts=outcome.scripts,
+                unmet=outcome.unmet,
+                reason=outcome.reason,
+            ),
         )
 
     def _on_shed_intent(self, raw: msgspec.Raw, received: Received) -> None:
@@ -383,8 +410,11 @@ class PlannerService:
         if intent.id in self._answered.earlier:  # answered before this planner started: replayed to it
             return
         reason = f"overloaded: {INTENT_QUEUE} intents are waiting to be planned; send it again later"
-        self._answered.mark("overloaded", intent.id)  # answered: not replayed to a restarted planner
         self.bus.publish(self.bus.keys.outcome(), self._outcome(intent, "overloaded", reason=reason))
+        # Answered: not answered again by a restarted planner it is replayed to. Written after the
+        # outcome went: a kill between the two leaves it answered twice (overloaded, then planned), where
+        # the other order would leave it unanswered (docs/architecture.md, "Restarts").
+        self._answered.mark("overloaded", intent.id)
         # (not logged one by one: the bus logs how many were shed, and the outcome names each)
 
     def _on_bad_intent(self, err: MessageError, received: Received) -> None:
