@@ -128,7 +128,7 @@ def test_the_page_keeps_up_with_50_intents_a_second_for_a_minute() -> None:
                 if now != last:
                     quiet_since, last = time.monotonic(), now
                 time.sleep(0.2)
-            assert wait_until(caught_up, timeout=60, tick=0.5), final
+            assert wait_until(caught_up, timeout=60, interval=0.5), final
             stats, seen = final["stats"], final["seen"]
             heaps.append(heap(cdp))
             browser.close()

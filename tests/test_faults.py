@@ -23,7 +23,7 @@ from types import SimpleNamespace
 import msgspec
 import pytest
 
-from benchmarks.faults import TARGETS, Stack, inject, stack
+from benchmarks.faults import FLOW, TARGETS, Stack, inject, stack
 from benchmarks.overload import wait_addressed
 from sar import robots as registry
 from services.planner.behaviour import MODELS, BehaviourPlanner
@@ -65,7 +65,9 @@ def test_nothing_is_lost_when_a_service_is_killed_or_stopped(
     s, bus = running
     result = inject(s, bus, target, fault, STOP_S)
     print(f"{target} {fault}: recovered in {result.recover_s} s; {result}")
-    assert result.sent > 10
+    # the flow before and after the fault went out (FLOW s each at 5 a second, and what the fault's own
+    # time adds: little when a service is back at once)
+    assert result.sent >= 2 * FLOW * 5, result
     assert result.silent == 0, f"{result.silent} of {result.sent} intents got no outcome: {result}"
     assert result.doubled == 0, result
     assert result.unfinished == 0, f"accepted scripts without a final event: {result}"
