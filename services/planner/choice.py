@@ -1,7 +1,8 @@
 """Method choice: the order in which a task's alternatives (method, bindings) are tried.
 
 ``first`` keeps file order and the state's (deterministic) binding order, ``shuffled`` draws an order
-from a seeded generator, and ``protecting`` wraps either to try last the alternatives that may undo goal
+from a seeded generator, ``cheapest_first`` tries first the methods that need the fewest actions
+(TDG-m, ``tdg.py``; a stable reorder of ``first``), and ``protecting`` wraps either to try last the alternatives that may undo goal
 facts that hold now (a stable reorder, so nothing is ever dropped).
 """
 
@@ -13,6 +14,7 @@ from services.planner.compile import conjuncts
 from services.planner.draws import Rng
 from services.planner.model import Formula
 from services.planner.program import CMethod, CTask, Program
+from services.planner.tdg import costs_of
 
 Alternatives = Callable[[CTask, tuple[str, ...]], Iterator[tuple[CMethod, tuple[str, ...]]]]
 
@@ -31,6 +33,38 @@ def shuffled(rng: Rng) -> Alternatives:
         return iter(found)
 
     return alternatives
+
+
+def cheapest_first(prog: Program) -> Alternatives:
+    """``first`` with each task's methods sorted by the fewest actions they need (TDG-m), ties in file
+    order: a way out of a recursion (a base case) before the recursive methods declared above it."""
+    cost = costs_of(prog).method
+
+    def alternatives(task: CTask, args: tuple[str, ...]) -> Iterator[tuple[CMethod, tuple[str, ...]]]:
+        if task not in reordered:
+            return task.alternatives(args)
+        found = list(task.alternatives(args))
+        found.sort(key=lambda alt: cost[alt[0]])
+        return iter(found)
+
+    reordered = {t for t in prog.tasks.values() if cheaper_later(t, cost)}
+    return alternatives
+
+
+def reorders(prog: Program) -> bool:
+    """Whether ``cheapest_first`` tries any task's methods in another order than the file's."""
+    cost = costs_of(prog).method
+    return any(cheaper_later(t, cost) for t in prog.tasks.values())
+
+
+def cheaper_later(task: CTask, cost: dict[CMethod, float]) -> bool:
+    """Whether a method of ``task`` needs fewer actions than one declared before it."""
+    seen = float("-inf")
+    for m in task.methods:
+        if cost[m] < seen:
+            return True
+        seen = max(seen, cost[m])
+    return False
 
 
 def protecting(alternatives: Alternatives, prog: Program, goal: Formula) -> Alternatives:

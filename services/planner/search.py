@@ -27,7 +27,11 @@ cuts, deepening a depth bound round by round (4, 8, 16, ...) until a plan, the d
 exhausts its space without reaching its bound (a proof again).
 
 The time budget, given a timeout: depth first gets ``DEPTH_FIRST_SHARE`` of it. Most problems it
-solves, it solves in a fraction of that; when it runs out of its share without a plan, greedy
+solves, it solves in a fraction of that. When some task has a method that needs fewer actions (TDG-m,
+``tdg.py``) than one declared before it, depth first in file order stops at ``FILE_ORDER_SHARE`` and
+searches again with each task's methods cheapest first until ``DEPTH_FIRST_SHARE``: a recursion whose
+way out is declared last is then left at once (AssemblyHierarchical: the IPC problems up to depth 7
+in under a second, none beyond depth 1 in file order). When depth first runs out of its share, greedy
 best-first search (``bestfirst.py``) gets the rest, since depth first that has not found a plan by
 then is usually stuck under an early wrong choice, which best-first search leaves behind. When depth
 first exhausts its space early under unsound cuts, iterative deepening gets the rest instead, as above;
@@ -48,7 +52,7 @@ import msgspec
 
 from services.planner.agenda import run_agenda
 from services.planner.bestfirst import run_bestfirst
-from services.planner.choice import first, protecting, shuffled
+from services.planner.choice import cheapest_first, first, protecting, reorders, shuffled
 from services.planner.compile import SearchTimeout, conjuncts
 from services.planner.draws import Draws, Rng
 from services.planner.explain import build_plan
@@ -130,9 +134,17 @@ class Planner:
             found = self._walk(facts, roots, run, rng)
         else:
             deadline = run.deadline
+            cheap = deadline is not None and rng is None and reorders(self.program(True))
             if deadline is not None:  # depth first gets its share; best first the rest (_best_first)
-                run.deadline = start + DEPTH_FIRST_SHARE * (deadline - start)
+                share = FILE_ORDER_SHARE if cheap else DEPTH_FIRST_SHARE
+                run.deadline = start + share * (deadline - start)
             found = self._first(facts, tasks, run, goal, params, rng)
+            if found is None and cheap and run.timed_out:  # the rest of its share: cheapest first
+                run.timed_out = False
+                run.deadline = start + DEPTH_FIRST_SHARE * (deadline - start)  # type: ignore[operator]
+                found = self._first(facts, tasks, run, goal, params, rng, cheap=True)
+                if found is None and run.pruned:  # an unsound cut, not a proof: best first next
+                    run.timed_out = True
             if found is None and deadline is not None and run.timed_out:
                 run.timed_out = False
                 run.deadline = deadline
@@ -213,8 +225,9 @@ class Planner:
         params: Sequence[Param],
         rng: Rng | None,
         sound: bool = False,
+        cheap: bool = False,
     ) -> Plan | None:
-        plans = self._plans(facts, tasks, run, goal, params, rng, sound=sound)
+        plans = self._plans(facts, tasks, run, goal, params, rng, sound=sound, cheap=cheap)
         found = next(plans, None)
         plans.close()  # settles the search's counters
         return found
@@ -286,12 +299,14 @@ class Planner:
         rng: Rng | None,
         interleave: bool = False,
         sound: bool = False,
+        cheap: bool = False,
     ) -> Iterator[Plan]:
         """Plans in search order. A partial-order problem is first searched *sequenced* (each network's
         tasks run one after another, whole subtree by whole subtree, in any order its ordering allows:
         fast, and every plan it finds is valid), then, if that finds nothing, with every interleaving.
         ``interleave`` skips the sequenced phase (enumeration needs every interleaving anyway);
-        ``sound`` makes only the cuts that cannot lose a plan (``agenda.py``, "Cycles")."""
+        ``sound`` makes only the cuts that cannot lose a plan (``agenda.py``, "Cycles"); ``cheap`` tries
+        each task's methods cheapest first (``choice.cheapest_first``) instead of in file order."""
         network, order = self._prepared(tasks)
         initial = [(a.predicate, a.args) for a in facts]
         if self._all_linear and order is not None:
@@ -308,6 +323,8 @@ class Planner:
             prog.set_deadline(run.deadline)
             goal_test = self._goal(prog, goal) if goal is not None else None
             method_alts = first if rng is None else shuffled(rng)
+            if cheap:
+                method_alts = cheapest_first(prog)
             if goal is not None:
                 method_alts = protecting(method_alts, prog, goal)
             found_any = False
@@ -494,6 +511,7 @@ def _network(network: TaskNetwork, roots: list[tuple]) -> tuple:
 _FIRST_BOUND = 4  # the depth bound of the first round of iterative deepening
 # The share of a timeout the depth-first search gets before best-first search takes over.
 DEPTH_FIRST_SHARE = 0.8
+FILE_ORDER_SHARE = 0.7  # of that, depth first in file order when cheapest first is another order
 
 
 def _failure(run: Run, timeout: float | None, max_depth: int | None, seconds: float) -> PlanResult:
