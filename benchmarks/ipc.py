@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -209,8 +210,9 @@ def main(argv: list[str] | None = None) -> int:
     done = _load_rows(log) if args.resume else []
     if not args.resume:
         log.write_text("")
+    load_start = os.getloadavg()[0]
     rows = _run_all(todo, args.timeout, args.jobs, done, log, args.cpu_time)
-    report = _report(rows, args.timeout, args.jobs, args.cpu_time)
+    report = _report(rows, args.timeout, args.jobs, args.cpu_time, (load_start, os.getloadavg()[0]))
     args.out.write_text(report)
     args.out.with_suffix(".json").write_text(json.dumps(rows, indent=1))
     print(report)
@@ -261,14 +263,22 @@ def _run_all(
     return sorted(rows, key=lambda r: order.get((r["track"], r["domain"], r["problem"]), len(order)))
 
 
-def _report(rows: list[dict], timeout: float, jobs: int, cpu_time: bool = False) -> str:
+def _report(
+    rows: list[dict],
+    timeout: float,
+    jobs: int,
+    cpu_time: bool = False,
+    load: tuple[float, float] | None = None,
+) -> str:
     clock = "CPU seconds of the worker process" if cpu_time else "s wall-clock"
+    busy = f" Load average {load[0]:.1f} at the start and {load[1]:.1f} at the end (2 cores)." if load else ""
     head = [
         "# IPC 2020 HTN benchmarks",
         "",
         f"Time limit {timeout:g} {clock} per problem (parse + search), {jobs} jobs at once, strategy `first`. "
         "A problem counts as solved when a plan was found within the limit; `valid` counts the solved "
-        "ones the verifier accepted. Times are parse + search of solved problems.",
+        "ones the verifier (`sar verify`, strict: each id list in an order the ordering allows) accepted. "
+        f"Times are parse + search of solved problems.{busy}",
         "",
     ]
     return "\n".join(head) + table(rows, timeout) + "\n"
