@@ -47,6 +47,21 @@ SOURCES = (
         "Five long plans (Minecraft-Regular p-025-025-025-025 and Towers 15-18, 3,027 to 262,143 steps) "
         "were verified in a second, resumed run (`--resume`) that merged its rows into this table.",
     ),
+    Source(
+        "ipc_phases.md",
+        "benchmarks/ipc_phases.py",
+        "each search phase alone on problems of the domains that hold IPC coverage back: where the time goes",
+        "What it shows: no domain is lost to parsing or compiling (at most 0.17 s each; the planner is "
+        "lifted, there is no grounding step). Every loss is search: depth first expands 30,000 to 270,000 "
+        "nodes in 3 s without a plan in either method order, and best first, about ten times slower per "
+        "node, 3,000 to 46,000. Its estimate (TDG-m) reads no state, and on these domains it barely "
+        "separates nodes: Multiarm-Blocksworld's recursive `achieve-goals` has a method with no actions, "
+        "so every open copy of it is estimated at zero, and the learned Logistics and Freecell domains "
+        "recurse the same way. On partial-order Woodworking best first expands one node in 3 s. A "
+        "state-aware estimate (relaxed composition, Höller et al. 2018) needs a grounded model, which "
+        "the planner does not build. AssemblyHierarchical was lost to the method order, not the time: "
+        "its way out of the recursion is declared last (the cheapest-first phase, `search.py`).",
+    ),
     Source("gtpyhop.md", "benchmarks/gtpyhop_compare.py", "our HDDL planner against the GTPyhop ports"),
     Source("e2e.md", "benchmarks/e2e.py", "intent published to script received, through the planner service"),
     Source("bridges.md", "benchmarks/bridges.py", "the robot bridges' own time per script and per action"),
