@@ -1,8 +1,9 @@
 """Greedy best-first progression search over task networks, guided by a task-decomposition-graph heuristic.
 
 When it is used: a problem given a timeout whose depth-first search (``agenda.py``, then
-``interleave.py``) used up its share of the time without a plan (``search.py`` splits the budget). Never
-for the behaviour models (they are walked, ``treewalk.py``) nor for a search without a timeout.
+``interleave.py``; in file order, then cheapest first) used up its share of the time without a plan
+(``search.py`` splits the budget). Never for the behaviour models (they are walked, ``treewalk.py``)
+nor for a search without a timeout.
 
 Why it exists: depth-first search commits to its first choices. When an early choice (which vehicle,
 which block to move, which method of a task) leads into a large subtree without a plan, it searches
@@ -13,7 +14,7 @@ as something else looks better. This is the search mode of the strongest HTN pla
 
 *TDG-m* (Bercher et al. 2017): the minimum number of primitive actions a task needs, over all its
 decompositions, worked out once per compiled domain, bottom-up over the task decomposition graph (a
-fixpoint, since tasks are recursive). The heuristic of a search node is the sum over its open tasks. It
+fixpoint, since tasks are recursive; ``tdg.py``). The heuristic of a search node is the sum over its open tasks. It
 reads no state and ignores method preconditions, so it never overestimates what a task needs; a task
 with no finite decomposition (none that reaches only primitive actions) makes its node a dead end, a cut
 that loses nothing.
