@@ -43,9 +43,9 @@ SOURCES = (
         "ipc.md",
         "benchmarks/ipc.py",
         "planning every IPC 2020 problem, every plan checked by the verifier (`make bench`)",
-        "Run with `--timeout 10 --jobs 2` (the header below says what the last invocation wrote). "
-        "Five long plans (Minecraft-Regular p-025-025-025-025 and Towers 15-18, 3,027 to 262,143 steps) "
-        "were verified in a second, resumed run (`--resume`) that merged its rows into this table.",
+        "Run with `--timeout 10 --jobs 2 --cpu-time` under `nice -n 10` (the header below says what the "
+        "last invocation wrote). Two long plans (Blocksworld-GTOHP p29 and p30, 5,334 and 6,660 steps) "
+        "were not verified: their verification overran the worker's wall-clock allowance under load.",
     ),
     Source(
         "ipc_phases.md",
