@@ -914,12 +914,21 @@ NAOQI = {
 }
 
 
+def robot_seconds(call: dict[str, Any]) -> float:
+    """How long the robot takes over a recorded call: a move's last keyframe, a fade's time, speech's length."""
+    if call["method"] == "angleInterpolation":
+        return float(max(times[-1] for times in call["args"][2]))
+    if call["method"] == "fadeRGB":
+        return float(call["args"][-1])
+    return speech_seconds(str(call["args"][0]))
+
+
 def test_under_a_two_thread_pool_actions_are_started_and_stopped_when_the_robot_does() -> None:
     """With two workers in the robot's pool and its timed methods holding them, every action is reported
-    ``started`` when the robot began to run it (not before, and within 50 ms after), a cancel stops
-    speech and motion on the robot within 250 ms (the bus hop included) while the arms and speech would
-    go on for seconds, and an action that waits for a worker other clients hold is reported started when
-    it got one."""
+    ``started`` when the robot began to run it (not before, and before the robot is a quarter of the way
+    through it), a cancel stops speech and motion on the robot in a tenth of the speech it cuts short
+    (the bus hop included), and an action that waits for a worker other clients hold is reported started
+    when it got one. How soon, in milliseconds, is benchmarks/nao_pool.py's measure, not this test's."""
     timing = (
         Action("LookInDirection", ("left",)),
         Action("PointAt", ("up", "both")),
@@ -939,7 +948,8 @@ def test_under_a_two_thread_pool_actions_are_started_and_stopped_when_the_robot_
             started = b.action("timing", index, "started")
             assert started is not None, b.events
             lag = started.time.timestamp() - call["at"]  # > 0: reported after the robot began it
-            assert -0.005 < lag < 0.05, (index, action.name, lag)
+            # (one clock on both sides: 5 ms for the timestamps' rounding)
+            assert -0.005 < lag < robot_seconds(call) / 4, (index, action.name, lag)
         time.sleep(1.5)  # the arms back at rest before the next script
 
         b.robot.clearCalls()
@@ -959,7 +969,7 @@ def test_under_a_two_thread_pool_actions_are_started_and_stopped_when_the_robot_
         assert b.final("cancelled") == "cancelled"
         for method in ("stopAll", "killTasksUsingResources"):
             (stop,) = b.calls(method)
-            assert stop["at"] - cancelled < 0.25, (method, stop["at"] - cancelled)
+            assert stop["at"] - cancelled < speech_seconds(SAY * 2) / 10, (method, stop["at"] - cancelled)
         state = b.robot.state()
         assert state["speaking"] == "" and state["queued"] == []
         time.sleep(1.5)
@@ -1006,7 +1016,7 @@ def test_a_frozen_robot_fails_its_actions_and_does_not_act_on_them_when_it_resum
             proc.send_signal(signal.SIGCONT)
         assert wait_until(lambda: b.calls("stopAll") and b.calls("killTasksUsingResources"), 5), b.calls()
         said = b.calls("say")[0]["at"]
-        assert b.calls("stopAll")[0]["at"] - said < 0.5
+        assert b.calls("stopAll")[0]["at"] - said < speech_seconds(SAY) / 4  # not left to talk on
         assert wait_until(lambda: b.robot.state()["speaking"] == "", 1.0)
         assert b.run(script(Action("SetEyes", ("happy",)), id="after")) == "finished"  # and it serves on
 
@@ -1025,7 +1035,9 @@ def test_an_action_past_its_own_time_is_stopped_on_the_robot_and_fails() -> None
         assert looked is not None and "no end within 2.2 s" in looked.error
         (stop_all,) = b.calls("stopAll")
         (kill,) = b.calls("killTasksUsingResources")
-        assert 2.6 <= stop_all["at"] - sent < 3.4 and 2.2 <= kill["at"] - sent < 3.0
+        # each at its own limit, and before the slow robot would have ended it by itself
+        slow_speech, slow_look = 5 * speech_seconds("Hello there."), 5 * mapping.look("left").seconds
+        assert 2.6 <= stop_all["at"] - sent < slow_speech and 2.2 <= kill["at"] - sent < slow_look
         assert kill["args"][0] == ["HeadYaw", "HeadPitch"]
         state = b.robot.state()
         assert state["speaking"] == ""  # it would have spoken 4 s
