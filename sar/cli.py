@@ -88,14 +88,16 @@ def chosen_command(argv: Sequence[str]) -> str | None:
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The parser with every command listed and ``command`` (if any) registered in full by its module."""
+    """The parser for ``command``, registered in full by its module; with none, every command listed
+    (for ``sar --help`` and the error that names an unknown one). A chosen command gets no stubs of the
+    others: each costs argparse a parser of its own and a search for translations on disk."""
     parser = _Parser(prog="sar", description="Assistive behaviours for social robots.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    if command is not None:
+        importlib.import_module(module_name(command)).register(sub)
+        return parser
     for name, help_text in COMMANDS.items():
-        if name == command:
-            importlib.import_module(module_name(name)).register(sub)
-        else:
-            sub.add_parser(name, help=help_text, add_help=False)
+        sub.add_parser(name, help=help_text, add_help=False)
     return parser
 
 
